@@ -1,0 +1,1 @@
+"""The bpy side of Lama Layers: nodes, trees, operators, rendering helpers."""

@@ -1,0 +1,82 @@
+"""The Lama bundle contract: the one place that says what a ``Lama`` link carries.
+
+Every Lama node outputs a ``Lama`` bundle (``NodeSocketBundle``) and a plain
+``BSDF``. The bundle holds
+
+* ``build`` -- a node closure: given the *situation* above the material
+  (:data:`BUILD_INPUTS`) it returns the material's shader (:data:`BUILD_OUTPUTS`);
+* metadata a layer needs to couple a top to a base (:data:`FIELDS`).
+
+A material evaluated *as a top* (``as_top = 1``) returns only what it shows
+above the layer -- for a dielectric its reflection lobe -- composed with
+``layer()`` over ``below``, the already attenuated shader under it. Chaining
+through ``below`` keeps every Cycles ``layer()`` in the *base* slot of the
+next one, which Cycles requires (LAYERING_PHYSICS.md section 3), and lets a
+layer itself be a top.
+
+Bump the version whenever a field is added, removed, renamed or retyped.
+"""
+
+from dataclasses import dataclass
+
+VERSION = 1
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    socket: str  # bundle/closure item type as bpy spells it: FLOAT, RGBA, SHADER, CLOSURE
+    default: object
+    doc: str
+
+
+# Inputs of the ``build`` closure: the situation the material is evaluated in.
+BUILD_INPUTS = (
+    Field("outside_ior", "FLOAT", 1.0,
+          "Absolute IOR of the medium directly above (1 = air, the top's IOR under a coat)."),
+    Field("roughness_floor", "FLOAT", 0.0,
+          "Minimum roughness imposed by a rough layer above (Rough Coating)."),
+    Field("as_top", "FLOAT", 0.0,
+          "1 when evaluated as the top of a layer: return only the lobes seen above, over `below`."),
+    Field("top_weight", "FLOAT", 1.0,
+          "Coverage of this material when evaluated as a top (the layer's topMix)."),
+    Field("below", "SHADER", None,
+          "When as_top = 1: the shader under this material, already attenuated by the layer."),
+)
+
+BUILD_OUTPUTS = (
+    Field("bsdf", "SHADER", None, "The material's shader in the given situation."),
+)
+
+# Metadata fields of the bundle, besides ``build``.
+FIELDS = (
+    Field("version", "FLOAT", float(VERSION), "Protocol version that produced the bundle."),
+    Field("ior", "FLOAT", 1.0,
+          "IOR of the material's interior as seen by what lies beneath it (1 = no interface)."),
+    Field("roughness", "FLOAT", 0.0, "Lama roughness of the outer surface (alpha = roughness^2)."),
+    Field("absorption_color", "RGBA", (1.0, 1.0, 1.0, 1.0),
+          "Transmittance reached after absorption_radius of travel through the interior."),
+    Field("absorption_radius", "FLOAT", 1.0, "Distance (world units) at which absorption_color is reached."),
+    Field("albedo", "RGBA", (0.0, 0.0, 0.0, 1.0),
+          "Rough estimate of the hemispherical albedo, for inter-reflection under a coat."),
+    Field("is_diffuse", "FLOAT", 0.0, "1 for a diffuse material (Auto picks Fresnel Blend over it)."),
+)
+
+BUILD_FIELD = Field("build", "CLOSURE", None, "Closure: situation -> shader.")
+
+# Sockets every Lama node exposes, in order.
+OUTPUT_LAMA = "Lama"
+OUTPUT_BSDF = "BSDF"
+OUTPUTS = (OUTPUT_LAMA, OUTPUT_BSDF)
+
+
+def bundle_fields():
+    """All bundle items in the order they are combined: build first."""
+    return (BUILD_FIELD, *FIELDS)
+
+
+def field(name):
+    for f in (*bundle_fields(), *BUILD_INPUTS, *BUILD_OUTPUTS):
+        if f.name == name:
+            return f
+    raise KeyError(name)
