@@ -53,6 +53,8 @@ float lama_relative_ior(float ior, float outside_ior)
 // Unpolarised Fresnel reflectance of a smooth dielectric interface, eta = n_inside / n_outside.
 float lama_fresnel(float cos_i, float eta)
 {
+    if (fabs(eta - 1.0) < 1e-4)
+        return 0.0;  // no interface: nothing reflects, even at grazing
     float c = clamp(cos_i, 0.0, 1.0);
     float g2 = eta * eta - 1.0 + c * c;
     if (g2 <= 0.0)
@@ -68,6 +70,8 @@ float lama_fresnel(float cos_i, float eta)
 float lama_fresnel_avg(float eta)
 {
     float e = clamp(eta, 1.0, 3.0);
+    if (e < 1.0 + 1e-4)
+        return 0.0;  // the fit is 0.0017 at 1: no interface reflects nothing
     return max(log((10893.0 * e - 1438.2) / (-774.4 * e * e + 10212.0 * e + 1.0)), 0.0);
 }
 
@@ -121,7 +125,7 @@ color lama_coating_weight(float cos_o, float eta, color absorption_color, float 
     float K_r = 1.0 - (1.0 - lama_fresnel_avg(e)) / (e * e);
     float K = mix(K_s, K_r, r_b);
     color E = clamp(base_albedo, 0.0, 1.0) * tau;
-    return tau * (1.0 - K) / (1.0 - E * K);
+    return tau * (1.0 - K) / max(1.0 - E * K, 1e-6);  // K = 1 (grazing): 0, not 0/0
 }
 
 #endif  // LAMA_COMMON_H

@@ -110,6 +110,15 @@ def script_node(tree, shader, location=(0, 0)):
     node.location = location
     node.label = shader
     if not node.outputs:
+        # Assigning a script compiles it only when the scene's engine is Cycles;
+        # compile through Cycles' own script-node updater whatever the engine.
+        import cycles.osl
+
+        messages = []
+        cycles.osl.update_script_node(node, lambda level, msg: messages.append(f"{level}: {msg}"))
+        if messages and not node.outputs:
+            raise OSLCompileError(f"Cycles could not compile {text.name}: " + "; ".join(messages))
+    if not node.outputs:
         raise OSLCompileError(f"Cycles could not compile {text.name} for the Script node "
                               "(is Cycles with OSL available in this build?)")
     return node

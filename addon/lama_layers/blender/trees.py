@@ -1,4 +1,4 @@
-"""Builders of the Lama nodes' inner trees: the builder is the source of truth.
+r"""Builders of the Lama nodes' inner trees: the builder is the source of truth.
 
 Data flow of every Lama node (DESIGN.md, "The Lama protocol")::
 

@@ -1,0 +1,121 @@
+"""numpy reference of the layering formulas the OSL implements (bpy-free).
+
+Each function mirrors the OSL function of the same name in ``osl/lama_common.h``
+line by line, vectorised over arrays; tests compare renders of calibrated
+probe scenes with it. What Cycles computes internally is *not* modelled here:
+the view-side albedo of the top, E_top(cos_o), that ``layer()`` uses comes
+from Cycles' LUT (``bsdf_microfacet_estimate_albedo``, a generalized-Schlick
+fit of the rough dielectric's reflectance, LAYERING_PHYSICS.md section 3).
+Probes therefore measure E_top from a render of the top over a black base and
+compare only the base weight, which is ours:
+
+    render = E_top + (1 - E_top) * w * E_base   =>   w = (render - E_top) / ((1 - E_top) * E_base)
+"""
+
+import numpy as np
+
+
+def lama_alpha(roughness):
+    r = np.clip(roughness, 0.0, 1.0)
+    return np.maximum(r * r, 1e-6)
+
+
+def lama_ior_from_reflectivity(f0):
+    s = np.sqrt(np.clip(f0, 0.0, 0.99))
+    return (1.0 + s) / (1.0 - s)
+
+
+def lama_artistic_ior(reflectivity, edge_color):
+    r = np.clip(np.asarray(reflectivity, float), 0.0, 0.99)
+    g = np.clip(np.asarray(edge_color, float), 0.0, 1.0)
+    sr = np.sqrt(r)
+    n = (1.0 + sr) / (1.0 - sr) * (1.0 - g) + (1.0 - r) / (1.0 + r) * g
+    k2 = ((n + 1.0) ** 2 * r - (n - 1.0) ** 2) / (1.0 - r)
+    return n, np.sqrt(np.maximum(k2, 0.0))
+
+
+def lama_relative_ior(ior, outside_ior):
+    eta = np.asarray(ior, float) / np.maximum(outside_ior, 1e-4)
+    eta = np.where(eta < 1.0, 1.0 / eta, eta)
+    return np.where(np.abs(eta - 1.0) < 1e-4, 1.0, eta)
+
+
+def lama_fresnel(cos_i, eta):
+    c = np.clip(cos_i, 0.0, 1.0)
+    g2 = eta * eta - 1.0 + c * c
+    g = np.sqrt(np.maximum(g2, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = (g - c) / (g + c)
+        b = (c * (g + c) - 1.0) / (c * (g - c) + 1.0)
+        f = 0.5 * a * a * (1.0 + b * b)
+    f = np.where(g2 <= 0.0, 1.0, np.nan_to_num(f, nan=1.0))
+    return np.where(np.abs(eta - 1.0) < 1e-4, 0.0, f)  # no interface: nothing reflects, even at grazing
+
+
+def lama_fresnel_avg(eta):
+    e = np.clip(eta, 1.0, 3.0)
+    fit = np.maximum(np.log((10893.0 * e - 1438.2) / (-774.4 * e * e + 10212.0 * e + 1.0)), 0.0)
+    return np.where(e < 1.0 + 1e-4, 0.0, fit)  # the fit is 0.0017 at 1: no interface reflects nothing
+
+
+def fresnel_avg_exact(eta, n=4096):
+    """2 * integral of F(mu) mu dmu, by the midpoint rule: checks the fit above."""
+    mu = (np.arange(n) + 0.5) / n
+    return float(np.sum(2.0 * mu * lama_fresnel(mu, eta)) / n)
+
+
+def lama_refracted_cos(cos_o, eta):
+    c = np.clip(cos_o, 1e-4, 1.0)
+    return np.sqrt(np.maximum(1.0 - (1.0 - c * c) / (eta * eta), 1e-8))
+
+
+def lama_mean_inv_cos(eta):
+    e = np.maximum(eta, 1.0)
+    return 2.0 * e * e * (1.0 - np.sqrt(np.maximum(1.0 - 1.0 / (e * e), 0.0)))
+
+
+def lama_transmittance(c, length_over_radius):
+    """c^(length / radius) per channel; no path means no absorption, whatever the colour."""
+    length = np.asarray(length_over_radius, float)[..., None]
+    c = np.clip(np.asarray(c, float), 0.0, 1.0)
+    return np.where(length <= 0.0, 1.0, np.power(c, np.maximum(length, 0.0)))
+
+
+def lama_coating_weight(cos_o, eta, absorption_color, absorption_radius, thickness, base_roughness, base_albedo):
+    """Base weight under a coating (beyond layer()'s view-side Fresnel); shape (..., 3)."""
+    cos_o = np.asarray(cos_o, float)
+    e = np.maximum(eta, 1.0)
+    r_b = np.clip(base_roughness, 0.0, 1.0)
+    mu_t = lama_refracted_cos(cos_o, e)
+    inv_mu_i = (1.0 / mu_t) * (1.0 - r_b) + lama_mean_inv_cos(e) * r_b
+    path = max(thickness, 0.0) / max(absorption_radius, 1e-6) * (1.0 / mu_t + inv_mu_i)
+    tau = lama_transmittance(absorption_color, path)
+    K_s = lama_fresnel(cos_o, e)
+    K_r = 1.0 - (1.0 - lama_fresnel_avg(e)) / (e * e)
+    K = (K_s * (1.0 - r_b) + K_r * r_b)[..., None]
+    E = np.clip(np.asarray(base_albedo, float), 0.0, 1.0) * tau
+    return tau * (1.0 - K) / np.maximum(1.0 - E * K, 1e-6)  # K = 1 (grazing): 0, not 0/0
+
+
+def layer_base_situation(mode, outside_ior, top_ior, top_roughness, top_mix, roughness_floor=0.0):
+    """(outside_ior, roughness_floor) the base is evaluated with, per resolved mode (trees._build_layer)."""
+    if mode == "FRESNEL_BLEND":
+        return outside_ior, roughness_floor
+    ior = outside_ior + (top_ior - outside_ior) * top_mix
+    floor = max(roughness_floor, top_roughness * top_mix) if mode == "ROUGH_COATING" else roughness_floor
+    return ior, floor
+
+
+def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorption_color=(1, 1, 1),
+                absorption_radius=1.0, top_thickness=0.0, base_roughness=0.0, base_is_diffuse=False,
+                base_albedo=(0, 0, 0), top_roughness=0.0):
+    """The factor our shaders put on the base for a resolved mode; shape (..., 3)."""
+    cos_o = np.asarray(cos_o, float)
+    if mode == "FRESNEL_BLEND":
+        return np.ones(cos_o.shape + (3,))
+    _, floor = layer_base_situation(mode, outside_ior, top_ior, top_roughness, top_mix)
+    r_b = max(base_roughness, floor, 1.0 if base_is_diffuse else 0.0)
+    w = lama_coating_weight(cos_o, top_ior / max(outside_ior, 1e-4), absorption_color, absorption_radius,
+                            top_thickness, r_b, base_albedo)
+    m = np.clip(top_mix, 0.0, 1.0)
+    return 1.0 - m + m * w

@@ -1,0 +1,12 @@
+"""Image and value tolerances, named once, each with its reason."""
+
+# Monte Carlo noise of a 32x32, 16 spp furnace probe: per-pixel values of a
+# white diffuse in a white world vary by ~1e-3 (importance sampling is exact
+# for it); a layered lobe adds GGX sampling noise. Region means of >= 200 px.
+FURNACE_MAX = 1.01          # energy: the mean albedo may not exceed 1 + noise
+FURNACE_LOSSLESS_MIN = 0.80  # lossless coat over white diffuse, single-scatter light-side estimate (see test)
+SAME_IMAGE_RMSE = 2e-3      # two renders of what should be the same shader, same seed
+CONDUCTOR_VS_METALLIC = 5e-3  # same closure family; differs only by node path and MIS noise
+DIFFUSE_VS_LAMBERT = 2e-3   # Oren-Nayar at roughness 0 is Lambert
+WEIGHT_VS_NUMPY = 0.03      # base weight recovered from probes vs numpy (noise of the division, tiny E_base)
+CONVERT_IDENTICAL = 1e-6    # plain groups render the same tree: bit-identical up to float noise
