@@ -86,16 +86,18 @@ def test_04_layer_mode_swaps_tree_and_keeps_links(blender):
     tree.links.new(base.outputs["Lama"], layer.inputs["Base"])
     layer.inputs["Top Mix"].default_value = 0.6
     layer.lama_refresh()
-    assert layer.node_tree.name == ".lama_layer_fresnel_blend"  # Auto over diffuse
+    assert layer.node_tree["lama_template"] == ".lama_layer_fresnel_blend"  # Auto over diffuse
     seen = set()
     for mode in ("ROUGH_COATING", "SMOOTH_COATING", "FRESNEL_BLEND"):
         layer.mode = mode
-        seen.add(layer.node_tree.name)
+        seen.add(layer.node_tree["lama_template"])
         assert layer.inputs["Top"].is_linked and layer.inputs["Base"].is_linked
         assert layer.inputs["Top Mix"].default_value == pytest.approx(0.6)
         scripts = [n.label for n in layer.node_tree.nodes if n.bl_idname == "ShaderNodeScript"]
         assert scripts == ([] if mode == "FRESNEL_BLEND" else ["lama_coating"])  # only the chosen mode's nodes
     assert len(seen) == 3
+    # the private trees of the modes left behind were freed
+    assert len([g for g in blender.data.node_groups if g.get("lama_template")]) == 1
 
 
 @pytest.mark.bpy
@@ -133,7 +135,7 @@ def test_06_renders_standalone_without_nan(scene, blender, idname, tmp_exr):
     tree.links.new(node.outputs["BSDF"], out.inputs["Surface"])
     px, _ = probe.render_material(scene, mat, tmp_exr(), kind="furnace", resolution=16, samples=4, world=0.8)
     assert np.isfinite(px).all()
-    inside = ~np.isnan(probe.cos_view(16))
+    inside = probe.inside(16)
     assert px[inside].mean() > 0.01, "rendered black"
 
 

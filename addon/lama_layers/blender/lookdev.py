@@ -33,7 +33,7 @@ import math
 import os
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import bpy  # isort: split - bmesh and mathutils exist only once bpy is imported
 import bmesh
@@ -372,6 +372,10 @@ def _gradient_world(scene):
     """
     world = bpy.data.worlds.new(STAGE_NAME)
     scene.world = world
+    # Automatic importance-map resolution took ~1.4 s per frame to bake here
+    # (2 cores, OSL); 256 resolves the ~25 degree hot spot and costs ~0.1 s.
+    world.cycles.sampling_method = "MANUAL"
+    world.cycles.sample_map_resolution = 256
     nt = world.node_tree
     nt.nodes.clear()
     links = nt.links
@@ -860,7 +864,8 @@ def run(jobs, out_dir, settings, log=print):
     """
     scene = new_scene(settings)
     stage = build_stage(scene)
-    sheets_rows = []
+    overview_rows = []
+    overview_fresh = False
     summary = {"rendered": 0, "mp4": [], "sheets": []}
     for job in jobs:
         mat = job.material()
@@ -868,24 +873,33 @@ def run(jobs, out_dir, settings, log=print):
             job.mode = describe_material_modes(mat)
         stage.set_material(mat)
         rows = []
+        rendered = 0
         for pass_name in settings.passes:
             n = render_pass(stage, job, out_dir, settings, pass_name, log)
-            summary["rendered"] += n
+            rendered += n
             frames = finish_pass(job, out_dir, settings, pass_name, n, log)
             if frames is not None:
                 summary["mp4"].append(pass_paths(out_dir, job, pass_name).mp4)
                 rows.append((PASS_LABELS[pass_name], pick_frames(frames, settings.sheet_frames)))
-        if len(rows) == len(settings.passes):
-            path = sheet_path(out_dir, job)
-            write_contact_sheet(path, f"{job.label}  -  {job.mode}", rows, settings.sheet_columns)
-            summary["sheets"].append(path)
+        summary["rendered"] += rendered
+        if len(rows) < len(settings.passes):
+            continue
+        # A resumed run with nothing new leaves the sheet (and its mtime) alone.
+        path = sheet_path(out_dir, job)
+        title = [job.label, job.mode]
+        fresh = bool(rendered) or settings.overwrite or not os.path.isfile(path)
+        if fresh:
+            write_contact_sheet(path, title, rows, settings.sheet_columns)
             log(f"{job.label}: wrote contact sheet {path}")
-            sheets_rows.append((f"{job.label}  -  {job.mode}", pick_frames(rows[0][1], settings.sheet_columns)))
-    if len(jobs) > 1 and len(sheets_rows) == len(jobs):
-        path = overview_path(out_dir)
-        write_contact_sheet(path, "LAMA LAYERS TURNTABLES", sheets_rows, settings.sheet_columns)
         summary["sheets"].append(path)
-        log(f"wrote side-by-side sheet {path}")
+        overview_fresh |= fresh
+        overview_rows.append((title, pick_frames(rows[0][1], settings.sheet_columns)))
+    if len(jobs) > 1 and len(overview_rows) == len(jobs):
+        path = overview_path(out_dir)
+        if overview_fresh or not os.path.isfile(path):
+            write_contact_sheet(path, "Lama Layers turntables", overview_rows, settings.sheet_columns)
+            log(f"wrote side-by-side sheet {path}")
+        summary["sheets"].append(path)
     return summary
 
 
@@ -914,41 +928,73 @@ def read_png(path):
 def write_contact_sheet(path, title, rows, columns=4, thumb=320):
     """A sheet of frames: a title band, then per row a label band and a grid of thumbnails.
 
-    ``rows`` is ``[(label, [png paths])]``; thumbnails are at most ``thumb``
-    pixels wide (box-filtered down from larger frames).
+    ``title`` and each row's label are a string or a list of lines (first
+    line largest); ``rows`` is ``[(label, [png paths])]``. Thumbnails are at
+    most ``thumb`` pixels wide (box-filtered down from larger frames). Text
+    shrinks to fit the sheet's width and is cut with ``..`` below the
+    smallest size.
     """
     thumbs = [[_shrink(read_png(p), thumb) for p in paths] for _, paths in rows]
     h, w = thumbs[0][0].shape[:2]
     cols = max(1, min(columns, max(len(t) for t in thumbs)))
     gap = max(2, w // 40)
     sheet_w = cols * w + (cols + 1) * gap
+    text_w = sheet_w - 2 * gap
     scale = max(1, min(4, sheet_w // 260))
-    title_h = (7 + 6) * scale
-    label_h = (7 + 4) * max(1, scale - 1)
-    blocks = []
-    for (label, _), row in zip(rows, thumbs):
-        grid_rows = math.ceil(len(row) / cols)
-        blocks.append((label, row, grid_rows))
-    sheet_h = title_h + sum(label_h + g * (h + gap) + gap for _, _, g in blocks)
+    title = _fit_lines(title, [scale, max(1, scale - 1)], text_w)
+    labels = [_fit_lines(label, [max(1, scale - 1)], text_w) for label, _ in rows]
+    grid_rows = [math.ceil(len(row) / cols) for row in thumbs]
+    sheet_h = (_lines_height(title) + gap
+               + sum(_lines_height(lab) + g * (h + gap) for lab, g in zip(labels, grid_rows)))
     sheet = np.zeros((sheet_h, sheet_w, 4), dtype=np.float32)
     sheet[..., :3] = 0.08
     sheet[..., 3] = 1.0
-    draw_text(sheet, title.upper(), gap, 3 * scale, scale, (1.0, 1.0, 1.0))
-    y = title_h
-    for label, row, grid_rows in blocks:
-        draw_text(sheet, label.upper(), gap, y + 2, max(1, scale - 1), (0.75, 0.75, 0.75))
-        y += label_h
+    y = _draw_lines(sheet, title, gap, 0, [(1.0, 1.0, 1.0), (0.85, 0.78, 0.55)])
+    y += gap
+    for lines, row, g in zip(labels, thumbs, grid_rows):
+        y = _draw_lines(sheet, lines, gap, y, [(0.75, 0.75, 0.75)])
         for i, img in enumerate(row):
             r, c = divmod(i, cols)
             y0, x0 = y + r * (h + gap), gap + c * (w + gap)
             sheet[y0:y0 + h, x0:x0 + w] = img
-        y += grid_rows * (h + gap) + gap
+        y += g * (h + gap)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     part = path[:-4] + ".part.png"
     # write_png expects linear values; these are display-encoded already.
     render.write_png(srgb_to_linear(sheet), part)
     os.replace(part, path)
     return path
+
+
+def _fit_lines(text, scales, width):
+    """[(line, scale)]: each line at its wanted scale (the last one repeats) or smaller to fit ``width``."""
+    lines = [text] if isinstance(text, str) else [t for t in text if t]
+    out = []
+    for i, line in enumerate(lines):
+        line = line.upper()
+        s = scales[min(i, len(scales) - 1)]
+        while s > 1 and text_width(line, s) > width:
+            s -= 1
+        if text_width(line, s) > width:
+            line = line[:max(0, (width + 1) // 6 - 2)] + ".."
+        out.append((line, s))
+    return out
+
+
+def _lines_height(lines):
+    return 3 + sum(9 * s + 2 for _, s in lines)  # as _draw_lines advances
+
+
+def _draw_lines(image, lines, x, y, colours):
+    y += 3
+    for i, (line, s) in enumerate(lines):
+        draw_text(image, line, x, y + s, s, colours[min(i, len(colours) - 1)])
+        y += 9 * s + 2
+    return y
+
+
+def text_width(text, scale=1):
+    return max(0, 6 * len(text) - 1) * scale
 
 
 def _shrink(img, max_width):

@@ -68,7 +68,6 @@ def add_bump(tree, bump, location=(0, 0)):
 
 def build_material(name, spec, outside_ior=1.0):
     mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
     tree = mat.node_tree
     try:
         tree.nodes.clear()

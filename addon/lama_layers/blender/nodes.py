@@ -172,13 +172,35 @@ class ShaderNodeLamaLayer(LamaNodeMixin, bpy.types.ShaderNodeCustomGroup):
         return "FRESNEL_BLEND" if base is not None and base.lama_is_diffuse() else "ROUGH_COATING"
 
     def lama_tree(self):
-        return trees.get_tree("layer", self.resolved_mode())
+        # Each layer owns a private copy of its mode's tree: Blender refuses to
+        # evaluate a closure zone inside an evaluation of the *same* zone, so two
+        # nested layers sharing one tree would lose the inner base (measured:
+        # Fresnel Blend over Fresnel Blend rendered only the two coats).
+        template = trees.get_tree("layer", self.resolved_mode())
+        private = template.copy()
+        private["lama_template"] = template.name
+        return private
+
+    def _tree_is_current(self):
+        tree = self.node_tree
+        if tree is None:
+            return False
+        template = trees.get_tree("layer", self.resolved_mode())
+        return tree.get("lama_template") == template.name and tree.get("lama_stamp") == template.get("lama_stamp")
 
     def lama_refresh(self):
-        """Swap in the tree of the resolved mode, keeping input values and links."""
-        tree = self.lama_tree()
-        if self.node_tree != tree:
-            self.node_tree = tree
+        """Swap in a tree of the resolved mode, keeping input values and links."""
+        if self._tree_is_current():
+            return
+        old = self.node_tree
+        self.node_tree = self.lama_tree()
+        _remove_if_private(old)
+
+    def copy(self, node):
+        self.node_tree = node.node_tree.copy()
+
+    def free(self):
+        _remove_if_private(self.node_tree)
 
     def update(self):
         # Topology changed: Auto may resolve differently now.
@@ -194,6 +216,12 @@ class ShaderNodeLamaLayer(LamaNodeMixin, bpy.types.ShaderNodeCustomGroup):
         if self.mode == "AUTO":
             label = dict((m, lbl) for m, lbl, _ in nodespec.MODES)[self.resolved_mode()]
             layout.label(text=f"Auto: {label}")
+
+
+def _remove_if_private(tree):
+    """Free a layer's private tree once no node uses it any more."""
+    if tree is not None and tree.get("lama_template") and tree.users <= 1:
+        bpy.data.node_groups.remove(tree)
 
 
 def linked_lama_node(socket):

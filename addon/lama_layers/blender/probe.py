@@ -96,3 +96,11 @@ def render_material(scene, material, path, **kw):
     build(scene, material, **kw)
     px, seconds = render.render_exr(scene, path)
     return px[..., :3], seconds
+
+
+def inside(resolution):
+    """Pixels wholly on the sphere (no background in their footprint)."""
+    c = (np.arange(resolution) + 0.5) / resolution * 2.0 - 1.0
+    x, y = np.meshgrid(c, -c)
+    half_diagonal = np.sqrt(2.0) / resolution
+    return np.sqrt(x * x + y * y) + half_diagonal < 1.0
