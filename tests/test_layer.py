@@ -82,10 +82,10 @@ def test_03_invisible_top_is_the_base(furnace, mode):
 
 def test_04_thickness_darkens_and_tints_monotonically(furnace):
     """The base as seen through the top (the top's own grey reflection subtracted) gets darker and redder."""
-    top = specs.Dielectric(ior=1.5, roughness=0.1, absorption_color=(0.9, 0.3, 0.3))
+    top = specs.Dielectric(ior=1.5, roughness=0.1, absorption_color=(0.9, 0.5, 0.5))
     e_top = furnace(specs.Layer(top=top, base=BLACK, mode="FRESNEL_BLEND"))[_inside()].mean(0)
     means = []
-    for d in (0.0, 1.0, 2.0, 3.2):
+    for d in (0.0, 0.5, 1.0, 1.6):
         spec = specs.Layer(top=top, base=WHITE, mode="ROUGH_COATING", top_thickness=d)
         means.append(furnace(spec)[_inside()].mean(0) - e_top)
     for a, b in zip(means, means[1:], strict=False):

@@ -574,7 +574,7 @@ class Settings:
     # Lookdev, not measurement: clamp indirect samples so caustic fireflies
     # (ground seeing the ball's glossy lobes) do not swamp a low-sample
     # preview. 0 turns clamping off, as render.configure_cycles pins it.
-    clamp_indirect: float = 10.0
+    clamp_indirect: float = 2.0
     fps: int = 24
     sheet_frames: int = 8
     sheet_columns: int = 4
@@ -941,7 +941,7 @@ def write_contact_sheet(path, title, rows, columns=4, thumb=320):
     sheet_w = cols * w + (cols + 1) * gap
     text_w = sheet_w - 2 * gap
     scale = max(1, min(4, sheet_w // 260))
-    title = _fit_lines(title, [scale, max(1, scale - 1)], text_w)
+    title = _fit_lines(title, [scale, scale if scale <= 2 else scale - 1], text_w)
     labels = [_fit_lines(label, [max(1, scale - 1)], text_w) for label, _ in rows]
     grid_rows = [math.ceil(len(row) / cols) for row in thumbs]
     sheet_h = (_lines_height(title) + gap
