@@ -32,7 +32,8 @@ frames on disk are skipped unless --overwrite, so a rerun resumes. The task
 that completes the sequence writes the MP4 and the sheet.
 
 exit codes: 0 done, 2 bad input (missing or invalid spec -- the message
-names the key --, bad option, OSL unavailable), 3 render or encode failed.
+names the key --, bad option, OSL unavailable), 3 render, encode or
+writing the output failed.
 """
 
 
@@ -119,6 +120,9 @@ def main(argv=None):
         return EXIT_BAD_INPUT
     except lookdev.RenderFailed as e:
         print(f"turntable: render failed: {e}", file=sys.stderr)
+        return EXIT_RENDER_FAILED
+    except OSError as e:  # output folder not writable, disk full: the render cannot be delivered
+        print(f"turntable: render failed: cannot write output: {e}", file=sys.stderr)
         return EXIT_RENDER_FAILED
     print(f"turntable: done: {summary['rendered']} frame(s) rendered, {len(summary['mp4'])} MP4(s), "
           f"{len(summary['sheets'])} sheet(s) under {args.out}")

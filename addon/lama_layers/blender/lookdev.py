@@ -35,9 +35,12 @@ import tempfile
 import time
 from dataclasses import dataclass
 
-import bpy  # isort: split - bmesh and mathutils exist only once bpy is imported
-import bmesh
+import bpy
 import numpy as np
+
+# isort: split
+# bmesh and mathutils exist only once bpy is imported.
+import bmesh
 from mathutils import Vector
 
 from ..core import specs as specs_mod
@@ -398,7 +401,8 @@ def _gradient_world(scene):
     els = ramp.color_ramp.elements
     els[0].position, els[0].color = 0.0, (0.05, 0.045, 0.04, 1.0)  # nadir: dark ground bounce
     els[1].position, els[1].color = 1.0, (0.18, 0.26, 0.45, 1.0)  # zenith: blue sky
-    for pos, colour in ((0.47, (0.12, 0.11, 0.10, 1.0)), (0.515, (0.55, 0.54, 0.52, 1.0)), (0.62, (0.45, 0.52, 0.65, 1.0))):
+    horizon = ((0.47, (0.12, 0.11, 0.10, 1.0)), (0.515, (0.55, 0.54, 0.52, 1.0)), (0.62, (0.45, 0.52, 0.65, 1.0)))
+    for pos, colour in horizon:
         el = els.new(pos)
         el.color = colour
     links.new(to01.outputs["Result"], ramp.inputs["Fac"])
@@ -513,7 +517,8 @@ def _check_unique(jobs):
     seen = {}
     for job in jobs:
         if job.name in seen:
-            raise InputError(f"materials {seen[job.name]!r} and {job.label!r} would share the output folder {job.name!r}")
+            raise InputError(f"materials {seen[job.name]!r} and {job.label!r} would share the output folder "
+                             f"{job.name!r}")
         seen[job.name] = job.label
 
 
@@ -677,7 +682,8 @@ def describe_plan(jobs, out_dir, settings):
             skip = len(settings.frame_range) - len(todo)
             lines.append(f"{job.label} [{pass_name} spin]: render {_frames_text(todo)}, skip {skip} existing -> "
                          f"{paths.png(0).replace('.0000.', '.####.')}")
-        lines.append(f"{job.label}: MP4 and contact sheet once frames 1..{settings.frames} exist -> {sheet_path(out_dir, job)}")
+        lines.append(f"{job.label}: MP4 and contact sheet once frames 1..{settings.frames} exist -> "
+                     f"{sheet_path(out_dir, job)}")
     if len(jobs) > 1:
         lines.append(f"side-by-side sheet -> {overview_path(out_dir)}")
     w, h = settings.resolution
@@ -945,13 +951,13 @@ def write_contact_sheet(path, title, rows, columns=4, thumb=320):
     labels = [_fit_lines(label, [max(1, scale - 1)], text_w) for label, _ in rows]
     grid_rows = [math.ceil(len(row) / cols) for row in thumbs]
     sheet_h = (_lines_height(title) + gap
-               + sum(_lines_height(lab) + g * (h + gap) for lab, g in zip(labels, grid_rows)))
+               + sum(_lines_height(lab) + g * (h + gap) for lab, g in zip(labels, grid_rows, strict=True)))
     sheet = np.zeros((sheet_h, sheet_w, 4), dtype=np.float32)
     sheet[..., :3] = 0.08
     sheet[..., 3] = 1.0
     y = _draw_lines(sheet, title, gap, 0, [(1.0, 1.0, 1.0), (0.85, 0.78, 0.55)])
     y += gap
-    for lines, row, g in zip(labels, thumbs, grid_rows):
+    for lines, row, g in zip(labels, thumbs, grid_rows, strict=True):
         y = _draw_lines(sheet, lines, gap, y, [(0.75, 0.75, 0.75)])
         for i, img in enumerate(row):
             r, c = divmod(i, cols)

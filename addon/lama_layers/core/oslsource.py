@@ -32,6 +32,8 @@ def inlined_source(name, folder=None):
 
     def expand(filename):
         path = os.path.join(folder, filename)
+        if not os.path.isfile(path):  # a shader outside osl/ may include our headers
+            path = os.path.join(osl_dir(), filename)
         with open(path, encoding="utf-8") as fh:
             text = fh.read()
 
