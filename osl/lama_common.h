@@ -128,4 +128,58 @@ color lama_coating_weight(float cos_o, float eta, color absorption_color, float 
     return tau * (1.0 - K) / max(1.0 - E * K, 1e-6);  // K = 1 (grazing): 0, not 0/0
 }
 
+// -- a base seen through a coat (Rough and Smooth Coating) ----------------------
+// The top is treated as smooth for refraction (Lama); view_eta is its
+// relative IOR (the product over nested coats), 1 when nothing is above.
+
+// Lobe widening: near the normal Snell's law scales angles by eta, and a
+// reflection inside, theta_o' = 2h - theta_i', leaves at theta_o = 2 eta h -
+// theta_i: the facet slopes seen from outside are eta times steeper, so
+// alpha_seen = eta * alpha (then clamped to the roughness floor and to 1).
+float lama_seen_alpha(float roughness, float roughness_floor, float view_eta)
+{
+    float a = lama_alpha(roughness) * max(view_eta, 1.0);
+    return clamp(max(a, lama_alpha(roughness_floor)), 1e-6, 1.0);
+}
+
+// Distortion by a bumpy coat: to first order, a tilt d of the interface tilts
+// the refracted rays by (1 - 1/eta) d, as if the base's normal were tilted so.
+normal lama_seen_normal(normal Nb, float view_eta, normal above_normal)
+{
+    if (view_eta <= 1.0 + 1e-4 || length(above_normal) < 1e-6)
+        return Nb;
+    return normalize(Nb + (1.0 - 1.0 / view_eta) * (normalize(above_normal) - N));
+}
+
+// Fresnel of a conductor (n, k relative to the medium above), unpolarised.
+color lama_fresnel_conductor(float cos_i, color n, color k)
+{
+    float c = clamp(cos_i, 0.0, 1.0);
+    float c2 = c * c;
+    color t0 = n * n + k * k;
+    color t1 = t0 * c2;
+    color rs = (t0 - 2.0 * n * c + c2) / (t0 + 2.0 * n * c + c2);
+    color rp = (t1 - 2.0 * n * c + 1.0) / (t1 + 2.0 * n * c + 1.0);
+    return 0.5 * (rs + rp);
+}
+
+// The closure evaluates its Fresnel at the outside angle; under a coat the
+// light meets the base at the refracted one: scale by F(cos_t) / F(cos_o).
+color lama_seen_fresnel_conductor(normal Nb, float view_eta, color n, color k)
+{
+    if (view_eta <= 1.0 + 1e-4)
+        return color(1.0);
+    float c = fabs(dot(Nb, I));
+    color f = lama_fresnel_conductor(c, n, k);
+    return clamp(lama_fresnel_conductor(lama_refracted_cos(c, view_eta), n, k) / max(f, color(1e-4)), 0.0, 1.0);
+}
+
+float lama_seen_fresnel_dielectric(normal Nb, float view_eta, float eta)
+{
+    if (view_eta <= 1.0 + 1e-4 || eta == 1.0)
+        return 1.0;
+    float c = fabs(dot(Nb, I));
+    return clamp(lama_fresnel(lama_refracted_cos(c, view_eta), eta) / max(lama_fresnel(c, eta), 1e-4), 0.0, 1.0);
+}
+
 #endif  // LAMA_COMMON_H

@@ -16,7 +16,12 @@
     float top_weight = 1.0 [[ string label = "Top Weight", string page = "Situation",      \
         string help = "Coverage when evaluated as a top (the layer's topMix)", float min = 0.0, float max = 1.0 ]], \
     closure color below = 0 [[ string label = "Below", string page = "Situation",          \
-        string help = "The attenuated shader under this material when evaluated as a top" ]]
+        string help = "The attenuated shader under this material when evaluated as a top" ]], \
+    float view_eta = 1.0 [[ string label = "View Eta", string page = "Situation",          \
+        string help = "Relative IOR of the smooth interfaces this material is seen through (1 = none)", \
+        float min = 1.0, float max = 3.0 ]],                                                \
+    normal above_normal = normal(0) [[ string label = "Above Normal", string page = "Situation", \
+        string help = "Shading normal of the interface above (a bumpy coat); (0,0,0) = flat" ]]
 
 // Put `lobe` over `below` when evaluated as a top; Cycles' layer() scales the
 // base by 1 - albedo(top) at the view angle (LAYERING_PHYSICS.md section 3).

@@ -20,9 +20,9 @@ def furnace(scene, tmp_exr):
     from lama_layers import api
     from lama_layers.blender import probe
 
-    def run(spec, kind="furnace", samples=16, outside_ior=1.0):
+    def run(spec, kind="furnace", samples=16, outside_ior=1.0, resolution=RES):
         mat = spec if not isinstance(spec, specs.SPEC_TYPES) else api.build_material("m", spec, outside_ior)
-        px, _ = probe.render_material(scene, mat, tmp_exr(), kind=kind, resolution=RES, samples=samples)
+        px, _ = probe.render_material(scene, mat, tmp_exr(), kind=kind, resolution=resolution, samples=samples)
         return px
 
     return run
@@ -94,18 +94,31 @@ def test_04_thickness_darkens_and_tints_monotonically(furnace):
 
 
 def _highlight_area(px):
-    lum = px.mean(-1)
-    return int((lum > 0.5 * lum.max()).sum())
+    """Effective area (sum / peak, in pixels) of the gold's own highlight; R - B cancels the coat's grey reflection."""
+    gold = np.maximum(px[..., 0] - px[..., 2], 0.0)
+    return float(gold.sum() / gold.max())
 
 
 def test_05_rough_top_widens_the_highlight_only_in_rough_coating(furnace):
-    gold = specs.Conductor(preset="gold", roughness=0.05)
-    top = specs.Dielectric(ior=1.5, roughness=0.5)
-    area = {m: _highlight_area(furnace(specs.Layer(top=top, base=gold, mode=m), kind="highlight", samples=32))
-            for m in ("FRESNEL_BLEND", "SMOOTH_COATING", "ROUGH_COATING")}
-    bare = _highlight_area(furnace(gold, kind="highlight", samples=32))
-    assert area["ROUGH_COATING"] > 2 * area["SMOOTH_COATING"]
-    assert area["SMOOTH_COATING"] <= 2 * bare and area["FRESNEL_BLEND"] <= 2 * bare
+    """Smooth gold (0.2): a rough top (0.5) against a smooth one (0.02) of the same IOR.
+
+    Only Rough Coating's roughness clamp widens the gold's highlight; every
+    coating mode also widens it by the refraction (alpha * eta), whatever the
+    top's roughness, and Fresnel Blend not at all.
+    """
+    gold = specs.Conductor(preset="gold", roughness=0.2)
+
+    def area(mode, top_roughness):
+        top = specs.Dielectric(ior=1.5, roughness=top_roughness)
+        layer = specs.Layer(top=top, base=gold, mode=mode)
+        return _highlight_area(furnace(layer, kind="highlight", samples=32, resolution=64))
+
+    bare = _highlight_area(furnace(gold, kind="highlight", samples=32, resolution=64))
+    # measured (64 px, 32 spp): bare 8.3, Smooth 13.6 with either top, Rough 176 with the rough top
+    assert area("ROUGH_COATING", 0.5) > 5 * area("ROUGH_COATING", 0.02)
+    assert area("SMOOTH_COATING", 0.5) == pytest.approx(area("SMOOTH_COATING", 0.02), rel=0.1)
+    assert area("SMOOTH_COATING", 0.02) > 1.2 * bare  # refraction widens the lobe by eta
+    assert area("FRESNEL_BLEND", 0.5) == pytest.approx(bare, rel=0.1)
 
 
 def test_06_water_over_skin_reflects_less(furnace):
@@ -169,6 +182,8 @@ def test_09_coating_weight_matches_numpy_over_gold(furnace):
     f0 = ((n - 1) ** 2 + k**2) / ((n + 1) ** 2 + k**2)  # the bundle's albedo estimate (trees._conductor_albedo)
     expect = reference.base_weight("SMOOTH_COATING", cos, top_ior=1.8, absorption_color=top.absorption_color,
                                    top_thickness=1.0, base_roughness=0.3, base_albedo=f0)
+    # the gold's Fresnel taken at the refracted angle (its lobe also widens by eta; energy-neutral with multi_ggx)
+    expect = expect * reference.lama_seen_fresnel_conductor(cos, 1.8, n / 1.8, k / 1.8)
     assert np.abs(w.mean(0) - expect.mean(0)).max() < tol.WEIGHT_VS_NUMPY
 
 

@@ -37,7 +37,6 @@ The ground truth
 """
 
 import json
-import math
 import os
 import shutil
 import time
@@ -52,18 +51,22 @@ from ..core import comparison as cmp
 from ..core import metrics, sheets, specs
 from . import render
 
-STAGE_VERSION = 2
+STAGE_VERSION = 3
 SHELL_GAP = 0.01  # shell thickness relative to the sphere radius: thin against the bump and the pixel size
 STAGE = {
     "version": STAGE_VERSION,
     "sphere": {"segments": 128, "rings": 64, "radius": 1.0},
     "shell_gap": SHELL_GAP,
-    "camera": {"location": (0.0, -5.6, 1.4), "target": (0.0, 0.0, 0.0), "lens": 70.0, "sensor": 36.0},
-    # A large square key light up left in front: large so BSDF-sampled truth paths hit it often.
-    "key_light": {"location": (-3.2, -3.6, 3.8), "size": 3.0, "power": 500.0},
+    "camera": {"location": (0.0, -5.7, 0.9), "target": (0.0, 0.0, 0.0), "lens": 85.0, "sensor": 36.0},
+    # A large square key light up left in front. Light reaches the truth's base only through
+    # BSDF-sampled paths that escape the shell and hit it, so the key light's radiance sets the
+    # truth's noise. Measured (48^2, 128 spp, gold under IOR 1.5, 4x4-downsampled noise floor
+    # relative to the mean luminance): size 3 m / 500 W / sky 1.0: 3.4 %; size 6 / 500 W: 2.1 %;
+    # size 4 / 250 W / sky 1.8: 1.8 % with a still compact highlight (chosen); no key: 0.6 %.
+    "key_light": {"location": (-3.2, -3.6, 3.8), "size": 4.0, "power": 250.0},
     # Environment: ground (below), horizon and zenith colours of a vertical gradient.
     "world": {"ground": (0.05, 0.045, 0.04), "horizon": (0.55, 0.55, 0.55), "zenith": (0.20, 0.30, 0.55),
-              "strength": 1.0},
+              "strength": 1.8},
 }
 SCENE_NAME = "Lama Comparison"
 OBJECT_NAME = "Lama Object"
@@ -389,8 +392,8 @@ def tree_fingerprint(tree, _depth=0):
             if not s.is_linked and hasattr(s, "default_value"):
                 entry.append([s.identifier, _plain(s.default_value)])
         out.append(entry)
-    links = sorted([index[lk.from_node.name], lk.from_socket.identifier, index[lk.to_node.name], lk.to_socket.identifier]
-                   for lk in tree.links)
+    links = sorted([index[lk.from_node.name], lk.from_socket.identifier,
+                    index[lk.to_node.name], lk.to_socket.identifier] for lk in tree.links)
     return {"nodes": out, "links": links}
 
 
@@ -469,11 +472,14 @@ def render_to(stage, path, samples, seed, bounces, resolution):
     return px, seconds
 
 
-def render_truth(stage, case, settings, cache, log):
-    """The two truth seeds (from the cache or rendered): ([px_a, px_b], [meta_a, meta_b])."""
+def render_truth(stage, case, settings, cache, log, done=None):
+    """The two truth seeds (from the cache or rendered): ([px_a, px_b], [meta_a, meta_b]).
+
+    ``done(i, meta)`` is called after each seed (progress reporting).
+    """
     setup_truth(stage, case)
     images, metas = [], []
-    for seed in settings.truth_seeds:
+    for i, seed in enumerate(settings.truth_seeds):
         desc = truth_description(stage, case, settings, seed)
         key = cmp.truth_key(desc)
         hit = cache.lookup(key)
@@ -481,7 +487,8 @@ def render_truth(stage, case, settings, cache, log):
             exr, meta = hit
             images.append(render.read_exr(exr))
             metas.append(dict(meta, cached=True, cache_file=exr))
-            log(f"    truth seed {seed}: cached ({os.path.relpath(exr)})")
+            if done:
+                done(i, metas[-1])
             continue
         tmp = os.path.join(_tmpdir(), f"truth_{key}.exr")
         px, seconds = render_to(stage, tmp, settings.truth_samples, seed, settings.truth_bounces, settings.resolution)
@@ -490,6 +497,8 @@ def render_truth(stage, case, settings, cache, log):
         path = cache.store(key, tmp, meta)
         images.append(px)
         metas.append(dict(meta, cached=False, cache_file=path))
+        if done:
+            done(i, metas[-1])
     return images, metas
 
 
@@ -512,45 +521,6 @@ def write_exr(pixels, path):
 
 
 # -- one run ---------------------------------------------------------------------------
-
-
-class Progress:
-    """Per-render progress line with elapsed time and a remaining estimate.
-
-    The estimate is cost-based: each job costs samples x pixels x rate, with
-    one rate for truth renders and one for BSDF renders, each the measured
-    mean so far (a prior until the first of its kind finishes). Cached truths
-    cost nothing.
-    """
-
-    PRIOR = {"truth": 0.14 / (256 * 256), "mode": 0.02 / (256 * 256)}  # s per sample-pixel (DESIGN.md, guess)
-
-    def __init__(self, jobs, log):
-        self.jobs = jobs  # list of (kind, samples*pixels)
-        self.log = log
-        self.done = 0
-        self.start = time.perf_counter()
-        self.spent = {"truth": [0.0, 0.0], "mode": [0.0, 0.0]}  # seconds, work
-
-    def rate(self, kind):
-        s, w = self.spent[kind]
-        return s / w if w > 0 else self.PRIOR[kind]
-
-    def finish(self, index, seconds, label, counted=True):
-        kind, work = self.jobs[index]
-        if counted and seconds > 0:
-            self.spent[kind][0] += seconds
-            self.spent[kind][1] += work
-        self.done += 1
-        left = sum(self.rate(k) * w for k, w in self.jobs[index + 1:])
-        elapsed = time.perf_counter() - self.start
-        self.log(f"[{self.done}/{len(self.jobs)}] {label}: {seconds:.1f} s   elapsed {_hms(elapsed)}"
-                 f"   remaining ~{_hms(left)}")
-
-
-def _hms(s):
-    s = int(round(s))
-    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
 
 
 class RunResult:
@@ -586,10 +556,9 @@ def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_
     for _ in case_list:
         jobs += [("truth", settings.truth_samples * px)] * len(settings.truth_seeds)
         jobs += [("mode", settings.samples * px)] * len(settings.modes)
-    progress = Progress(jobs, log)
+    progress = cmp.Progress(jobs, log)
     result = RunResult()
     job = 0
-    images = {}  # (set, case, mode) -> display uint8
     for case in case_list:
         cdir = os.path.join(out_dir, case.set, case.name)
         os.makedirs(cdir, exist_ok=True)
@@ -597,31 +566,37 @@ def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_
         log(f"{case.set}/{case.name}")
         # Ground truth: two seeds -> average (compared against) and noise floor.
         truth, floor, mask = None, {}, None
+        finished = []
+
+        def seed_done(i, meta, case=case, first=job, finished=finished):
+            finished.append(i)
+            progress.finish(first + i, 0.0 if meta["cached"] else meta["seconds"],
+                            f"{case.set}/{case.name} {cmp.GROUND_TRUTH} seed {settings.truth_seeds[i]}"
+                            + (" (cached)" if meta["cached"] else ""), counted=not meta["cached"])
+
         try:
             mask = stage.mask(n_shells, settings.resolution)
-            seeds, metas = render_truth(stage, case, settings, cache, log)
+            sheets.write_png(np.repeat(mask[..., None] * np.uint8(255), 3, axis=2), os.path.join(cdir, "mask.png"))
+            seeds, metas = render_truth(stage, case, settings, cache, log, seed_done)
             truth = metrics.average(*seeds)
             floor = metrics.noise_floor(seeds[0], seeds[1], mask)
             write_exr(truth.astype(np.float32), os.path.join(cdir, cmp.GROUND_TRUTH + ".exr"))
-            for i, s in enumerate(seeds):
+            for i in range(len(seeds)):
                 shutil.copyfile(metas[i]["cache_file"], os.path.join(cdir, f"{cmp.GROUND_TRUTH}_seed{i}.exr"))
-            images[(case.set, case.name, cmp.GROUND_TRUTH)] = sheets.to_display(truth)
-            sheets.write_png(images[(case.set, case.name, cmp.GROUND_TRUTH)], os.path.join(cdir, cmp.GROUND_TRUTH + ".png"))
+            sheets.write_png(sheets.to_display(truth), os.path.join(cdir, cmp.GROUND_TRUTH + ".png"))
             rec = _record(case, cmp.GROUND_TRUTH, settings)
             rec.update(seconds=sum(m["seconds"] for m in metas), samples=settings.truth_samples * len(seeds),
                        samples_per_seed=settings.truth_samples, seeds=list(settings.truth_seeds),
                        bounces=settings.truth_bounces, cached=all(m["cached"] for m in metas),
-                       cache_keys=[m["key"] for m in metas], region_mean_rgb=[float(v) for v in metrics.region_mean(truth, mask)],
+                       cache_keys=[m["key"] for m in metas],
+                       region_mean_rgb=[float(v) for v in metrics.region_mean(truth, mask)],
                        mask_pixels=int(mask.sum()), **floor)
             result.records.append(rec)
-            for i, m in enumerate(metas):
-                progress.finish(job + i, 0.0 if m["cached"] else m["seconds"],
-                                f"{case.set}/{case.name} {cmp.GROUND_TRUTH} seed {settings.truth_seeds[i]}"
-                                f"{' (cached)' if m['cached'] else ''}", counted=not m["cached"])
         except Exception as e:  # noqa: BLE001 - a failed case is reported and the run continues
             _fail(result, case, cmp.GROUND_TRUTH, e, log)
             for i in range(len(settings.truth_seeds)):
-                progress.finish(job + i, 0.0, f"{case.set}/{case.name} {cmp.GROUND_TRUTH} FAILED", counted=False)
+                if i not in finished:
+                    progress.finish(job + i, 0.0, f"{case.set}/{case.name} {cmp.GROUND_TRUTH} FAILED", counted=False)
         job += len(settings.truth_seeds)
         # The modes and the peer, each compared with the truth.
         for mode in settings.modes:
@@ -633,9 +608,7 @@ def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_
                     setup_mode(stage, case, mode)
                 path = os.path.join(cdir, mode + ".exr")
                 img, seconds = render_to(stage, path, settings.samples, 0, settings.bounces, settings.resolution)
-                disp = sheets.to_display(img)
-                images[(case.set, case.name, mode)] = disp
-                sheets.write_png(disp, os.path.join(cdir, mode + ".png"))
+                sheets.write_png(sheets.to_display(img), os.path.join(cdir, mode + ".png"))
                 rec = _record(case, mode, settings)
                 rec.update(seconds=seconds, samples=settings.samples, bounces=settings.bounces)
                 if truth is None:

@@ -157,7 +157,7 @@ def build_stage(scene, material=None):
     chart.location = (*CHART_XY, 0.0)
     chart.rotation_euler = (0.0, 0.0, math.radians(CHART_TURN))
 
-    key, light_rig = _key_light(coll)
+    _key, light_rig = _key_light(coll)
     world_mapping = _gradient_world(scene)
     camera = _camera(scene, coll)
 

@@ -28,7 +28,7 @@ _SOCKET_TYPES = {
     "normal": "NodeSocketVector",
     "BUNDLE": "NodeSocketBundle",
 }
-_ITEM_TYPES = {"FLOAT": "FLOAT", "RGBA": "RGBA", "SHADER": "SHADER", "CLOSURE": "CLOSURE"}
+_ITEM_TYPES = {"FLOAT": "FLOAT", "RGBA": "RGBA", "VECTOR": "VECTOR", "SHADER": "SHADER", "CLOSURE": "CLOSURE"}
 
 
 def tree_name(kind, mode=None):
@@ -236,6 +236,8 @@ def _build_base(tree, kind):
     g.link(script.outputs["bsdf"], cout.inputs["bsdf"])
 
     meta = {"version": float(protocol.VERSION), "is_diffuse": 1.0 if is_diffuse else 0.0}
+    if "Normal" in gin.outputs:
+        meta["normal"] = gin.outputs["Normal"]
     if "Roughness" in gin.outputs:
         meta["roughness"] = gin.outputs["Roughness"]
     if kind == "diffuse":
@@ -352,9 +354,21 @@ def _build_layer(tree, mode):
         base_floor = g.math("MAXIMUM", s["roughness_floor"],
                             g.math("MULTIPLY", top.outputs["roughness"], mix, -550, 350), -400, 350,
                             label="base roughness floor")
+    base_view_eta, base_above_normal = s["view_eta"], s["above_normal"]
+    if mode != "FRESNEL_BLEND":
+        # Refraction through the top (treated as smooth): the base is seen through
+        # eta = top IOR / outside IOR, blended toward 1 by coverage, compounded
+        # with the interfaces above; a bumpy top's normal distorts it.
+        eta = g.math("DIVIDE", top.outputs["ior"], g.math("MAXIMUM", s["outside_ior"], 1e-4, -850, 200), -700, 200)
+        eta_mix = g.math("ADD", 1.0, g.math("MULTIPLY", g.math("SUBTRACT", eta, 1.0, -550, 200), mix, -400, 200),
+                         -250, 200)
+        base_view_eta = g.math("MULTIPLY", s["view_eta"], eta_mix, -100, 200, label="base view eta")
+        base_above_normal = top.outputs["normal"]
     ev_base = _evaluate(g, base.outputs["build"], -100, -300, label="base under the top")
     g.link(base_outside, ev_base.inputs["outside_ior"])
     g.link(base_floor, ev_base.inputs["roughness_floor"])
+    g.link(base_view_eta, ev_base.inputs["view_eta"])
+    g.link(base_above_normal, ev_base.inputs["above_normal"])
     for name in ("as_top", "top_weight", "below"):
         g.link(s[name], ev_base.inputs[name])
     below = ev_base.outputs["bsdf"]
@@ -378,6 +392,8 @@ def _build_layer(tree, mode):
     ev_top = _evaluate(g, top.outputs["build"], 600, 200, label="top, over the base")
     g.link(s["outside_ior"], ev_top.inputs["outside_ior"])
     g.link(s["roughness_floor"], ev_top.inputs["roughness_floor"])
+    g.link(s["view_eta"], ev_top.inputs["view_eta"])
+    g.link(s["above_normal"], ev_top.inputs["above_normal"])
     ev_top.inputs["as_top"].default_value = 1.0
     g.link(g.math("MULTIPLY", mix, s["top_weight"], 400, 50, label="top weight"), ev_top.inputs["top_weight"])
     g.link(below, ev_top.inputs["below"])
@@ -398,6 +414,7 @@ def _build_layer(tree, mode):
         "absorption_radius": base.outputs["absorption_radius"],
         "albedo": albedo.outputs["Result"],
         "is_diffuse": top.outputs["is_diffuse"],
+        "normal": top.outputs["normal"],
     })
     g.link(bundle.outputs[0], gout.inputs[protocol.OUTPUT_LAMA])
     ev = _evaluate(g, cout.outputs[0], 1500, -200, label="in air")

@@ -34,8 +34,8 @@ import dataclasses
 import hashlib
 import json
 import math
+import time
 from dataclasses import dataclass
-from typing import Optional
 
 from . import specs
 from .specs import Bump, Conductor, Dielectric, Diffuse, Layer, SpecError
@@ -78,7 +78,7 @@ class Case:
     name: str  # file-system safe, unique within the set
     label: str  # column label of the contact sheet
     template: Layer
-    parameter: Optional[float] = None  # the swept value, where the set sweeps one
+    parameter: float | None = None  # the swept value, where the set sweeps one
 
     def spec(self, mode):
         """The case's material in layering ``mode`` (every Layer of the stack)."""
@@ -209,7 +209,7 @@ class Shell:
     ior: float
     ior_relative: float
     roughness: float
-    bump: Optional[Bump]
+    bump: Bump | None
     optical_depth: tuple
 
     @property
@@ -287,7 +287,7 @@ def shell_densities(stack, shell_thickness):
     out, outer = [], (0.0, 0.0, 0.0)
     for k, shell in enumerate(stack.shells):
         sigma = tuple(t / shell_thickness for t in shell.optical_depth)
-        delta = tuple(s - o for s, o in zip(sigma, outer))
+        delta = tuple(s - o for s, o in zip(sigma, outer, strict=True))
         if min(delta) < -1e-9:
             raise SpecError(f"shell {k}: absorbs less than the shell around it ({sigma} < {outer}); "
                             "nested Volume Absorption only adds -- reorder or give the outer layer less absorption")
@@ -329,7 +329,7 @@ def conductor_principled_colors(n, k):
     conductor Fresnel fixes both colours.
     """
     base, tint = [], []
-    for nc, kc in zip(n, k):
+    for nc, kc in zip(n, k, strict=True):
         f0 = fresnel_conductor(1.0, nc, kc)
         f82 = fresnel_conductor(1.0 / 7.0, nc, kc)
         base.append(min(1.0, f0))
@@ -355,7 +355,7 @@ def _principled_base(spec, path):
             base, tint = spec.reflectivity, spec.edge_color
         else:
             base, tint = conductor_principled_colors(spec.ior, spec.extinction)
-        base = tuple(b * t for b, t in zip(base, spec.tint))
+        base = tuple(b * t for b, t in zip(base, spec.tint, strict=True))
         return {"Base Color": base, "Metallic": 1.0, "Specular Tint": tint,
                 "Roughness": spec.roughness}, {"Normal": spec.bump}
     if isinstance(spec, Layer) and isinstance(spec.top, Dielectric) and isinstance(spec.base, Diffuse):
@@ -364,7 +364,7 @@ def _principled_base(spec, path):
         # absorption tints the diffuse colour by the round trip.
         top, diffuse = spec.top, spec.base
         tint = _round_trip(top, spec.top_thickness)
-        return {"Base Color": tuple(c * t for c, t in zip(diffuse.color, tint)), "Metallic": 0.0,
+        return {"Base Color": tuple(c * t for c, t in zip(diffuse.color, tint, strict=True)), "Metallic": 0.0,
                 "IOR": top.effective_ior, "Roughness": top.roughness, "Specular IOR Level": 0.5 * spec.top_mix,
                 "Diffuse Roughness": diffuse.roughness}, {"Normal": top.bump or diffuse.bump}
     raise SpecError(f"{path}: Principled BSDF has one coat over a diffuse/specular/metal base; "
@@ -400,8 +400,8 @@ def principled_equivalent(spec):
 # noisier), rendered with two seeds for the noise floor and cached.
 QUALITIES = {
     "ci": {"resolution": 24, "samples": 8, "truth_samples": 16, "per_set": 1},
-    "preview": {"resolution": 96, "samples": 64, "truth_samples": 2048, "per_set": None},
-    "final": {"resolution": 192, "samples": 256, "truth_samples": 16384, "per_set": None},
+    "preview": {"resolution": 64, "samples": 64, "truth_samples": 1024, "per_set": None},
+    "final": {"resolution": 128, "samples": 256, "truth_samples": 8192, "per_set": None},
 }
 TRUTH_SEEDS = (0, 1)
 MODE_BOUNCES = 8  # one convex object in an environment: 8 is far more than its BSDF paths need
@@ -417,7 +417,7 @@ class Settings:
     truth_samples: int
     sets: tuple = SETS
     modes: tuple = ALL_MODES
-    per_set: Optional[int] = None
+    per_set: int | None = None
     truth_seeds: tuple = TRUTH_SEEDS
     bounces: int = MODE_BOUNCES
     truth_bounces: int = TRUTH_BOUNCES
@@ -471,6 +471,52 @@ def _json_default(obj):
     if isinstance(obj, tuple):
         return list(obj)
     raise TypeError(f"cannot describe {type(obj).__name__} in a cache key")
+
+
+# -- progress ----------------------------------------------------------------------
+
+
+class Progress:
+    """Per-render progress line with elapsed time and a remaining estimate.
+
+    Each job is estimated as OVERHEAD + rate x samples x pixels, with one
+    rate for truth renders and one for BSDF renders, each the measured mean
+    so far (a prior until the first of its kind finishes). Cached truths
+    cost nothing. Measured here (2 shared cores, OSL): a render call costs
+    1.4-2.2 s before its first sample (sync, OSL compile), a 64^2 truth
+    sample about 0.035 s.
+    """
+
+    OVERHEAD = 1.5
+    PRIOR = {"truth": 0.035 / (64 * 64), "mode": 0.004 / (64 * 64)}  # s per sample-pixel
+
+    def __init__(self, jobs, log):
+        self.jobs = jobs  # list of (kind, samples*pixels)
+        self.log = log
+        self.done = 0
+        self.start = time.perf_counter()
+        self.spent = {"truth": [0.0, 0.0], "mode": [0.0, 0.0]}  # seconds past overhead, work
+
+    def rate(self, kind):
+        s, w = self.spent[kind]
+        return s / w if w > 0 else self.PRIOR[kind]
+
+    def finish(self, index, seconds, label, counted=True):
+        kind, work = self.jobs[index]
+        if counted and seconds > 0:
+            self.spent[kind][0] += max(0.0, seconds - self.OVERHEAD)
+            self.spent[kind][1] += work
+        self.done += 1
+        left = sum(self.OVERHEAD + self.rate(k) * w for k, w in self.jobs[index + 1:])
+        elapsed = time.perf_counter() - self.start
+        self.log(f"[{self.done}/{len(self.jobs)}] {label}: {seconds:.1f} s   elapsed {hms(elapsed)}"
+                 f"   remaining ~{hms(left)}")
+
+
+def hms(s):
+    """Seconds as m:ss (or h:mm:ss)."""
+    s = int(round(s))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
 
 
 # -- report ------------------------------------------------------------------------
@@ -548,8 +594,8 @@ def report_markdown(records, failures, settings, sheets, total_seconds, blender_
     lines.append("## Summary: error and time per mode, mean over all cases")
     lines.append("")
     summary = summarize(records)
-    lines.append("| mode | cases | RMSE | RMSE 4×4 (floor) | mean-luminance error (floor) | mean rel. error | FLIP (floor) "
-                 "| seconds | spp |")
+    lines.append("| mode | cases | RMSE | RMSE 4×4 (floor) | mean-luminance error (floor) | mean rel. error "
+                 "| FLIP (floor) | seconds | spp |")
     lines.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for mode, row in summary.items():
         if mode == GROUND_TRUTH:
@@ -593,9 +639,11 @@ def report_markdown(records, failures, settings, sheets, total_seconds, blender_
         for r in rs:
             if r["mode"] == GROUND_TRUTH:
                 continue
-            lines.append(f"| {r['case']} | {MODE_LABELS[r['mode']]} | {_fmt(r.get('rmse'))} | {_fmt(r.get('rmse_down4'))} "
+            lines.append(f"| {r['case']} | {MODE_LABELS[r['mode']]} | {_fmt(r.get('rmse'))} "
+                         f"| {_fmt(r.get('rmse_down4'))} "
                          f"| {_fmt(r.get('noise_floor_rmse_down4'))} | {_fmt(r.get('region_mean_rel_error'), 3)} "
-                         f"| {_fmt(r.get('mean_rel_error'), 3)} | {_fmt(r.get('flip'), 3)} | {_fmt(r.get('seconds'), 2)} |")
+                         f"| {_fmt(r.get('mean_rel_error'), 3)} | {_fmt(r.get('flip'), 3)} "
+                         f"| {_fmt(r.get('seconds'), 2)} |")
         lines.append("")
     if failures:
         lines.append("## Failures")

@@ -19,13 +19,13 @@ Bump the version whenever a field is added, removed, renamed or retyped.
 
 from dataclasses import dataclass
 
-VERSION = 1
+VERSION = 2  # 2: view_eta, above_normal (refraction through the top) and the normal field
 
 
 @dataclass(frozen=True)
 class Field:
     name: str
-    socket: str  # bundle/closure item type as bpy spells it: FLOAT, RGBA, SHADER, CLOSURE
+    socket: str  # bundle/closure item type as bpy spells it: FLOAT, RGBA, VECTOR, SHADER, CLOSURE
     default: object
     doc: str
 
@@ -42,6 +42,11 @@ BUILD_INPUTS = (
           "Coverage of this material when evaluated as a top (the layer's topMix)."),
     Field("below", "SHADER", None,
           "When as_top = 1: the shader under this material, already attenuated by the layer."),
+    Field("view_eta", "FLOAT", 1.0,
+          "Relative IOR of the (smooth) interfaces the material is seen through, 1 = none: "
+          "widens its lobe and refracts its view angle."),
+    Field("above_normal", "VECTOR", (0.0, 0.0, 0.0),
+          "Shading normal of the interface above (a bumpy coat), (0,0,0) = flat: distorts the material seen through it."),
 )
 
 BUILD_OUTPUTS = (
@@ -60,6 +65,7 @@ FIELDS = (
     Field("albedo", "RGBA", (0.0, 0.0, 0.0, 1.0),
           "Rough estimate of the hemispherical albedo, for inter-reflection under a coat."),
     Field("is_diffuse", "FLOAT", 0.0, "1 for a diffuse material (Auto picks Fresnel Blend over it)."),
+    Field("normal", "VECTOR", (0.0, 0.0, 0.0), "The material's Normal input, (0,0,0) when not connected."),
 )
 
 BUILD_FIELD = Field("build", "CLOSURE", None, "Closure: situation -> shader.")

@@ -119,3 +119,31 @@ def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorptio
                             top_thickness, r_b, base_albedo)
     m = np.clip(top_mix, 0.0, 1.0)
     return 1.0 - m + m * w
+
+
+# -- a base seen through a coat (mirrors the end of lama_common.h) ---------------
+
+
+def lama_seen_alpha(roughness, roughness_floor, view_eta):
+    a = lama_alpha(roughness) * np.maximum(view_eta, 1.0)
+    return np.clip(np.maximum(a, lama_alpha(roughness_floor)), 1e-6, 1.0)
+
+
+def lama_fresnel_conductor(cos_i, n, k):
+    c = np.clip(np.asarray(cos_i, float), 0.0, 1.0)[..., None]
+    n, k = np.asarray(n, float), np.asarray(k, float)
+    c2 = c * c
+    t0 = n * n + k * k
+    t1 = t0 * c2
+    rs = (t0 - 2.0 * n * c + c2) / (t0 + 2.0 * n * c + c2)
+    rp = (t1 - 2.0 * n * c + 1.0) / (t1 + 2.0 * n * c + 1.0)
+    return 0.5 * (rs + rp)
+
+
+def lama_seen_fresnel_conductor(cos_o, view_eta, n, k):
+    """F(cos_t) / F(cos_o) for a conductor of relative (n, k) seen through eta; shape (..., 3)."""
+    if view_eta <= 1.0 + 1e-4:
+        return np.ones(np.shape(cos_o) + (3,))
+    f = lama_fresnel_conductor(cos_o, n, k)
+    ft = lama_fresnel_conductor(lama_refracted_cos(cos_o, view_eta), n, k)
+    return np.clip(ft / np.maximum(f, 1e-4), 0.0, 1.0)

@@ -1,0 +1,287 @@
+"""The comparison set: case table, truth model, peer, sheets, report (unit) and a CI-sized run (render)."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, os.path.join(REPO, "addon"))
+
+from lama_layers.core import comparison as cmp
+from lama_layers.core import metrics, sheets, specs
+
+SCRIPT = os.path.join(REPO, "scripts", "comparison_set.py")
+
+
+# -- unit: the case table -------------------------------------------------------
+
+
+@pytest.mark.unit
+def test_01_sets_have_the_issue_cases():
+    assert cmp.SETS == ("ior", "thickness", "rough_coat", "bumpy_base", "surface_types")
+    ior = cmp.cases("ior")
+    assert len(ior) >= 5 and ior[0].parameter == 1.0 and ior[-1].parameter == 3.0
+    assert all(isinstance(c.template.base, specs.Conductor) and c.template.base.roughness > 0.1 for c in ior)
+    th = cmp.cases("thickness")
+    assert len(th) >= 5 and th[0].parameter == 1.0 and th[-1].parameter == 3.2
+    assert all(isinstance(c.template.base, specs.Diffuse) for c in th)
+    red = th[0].template.top.absorption_color
+    assert red[0] > red[1] and red[0] > red[2]
+    rough = cmp.cases("rough_coat")[0].template
+    assert rough.top.bump is not None and rough.top.roughness > rough.base.roughness
+    bumpy = cmp.cases("bumpy_base")[0].template
+    assert bumpy.base.bump is not None and bumpy.top.bump is None and bumpy.top.roughness == 0.0
+    names = [c.name for c in cmp.cases("surface_types")]
+    assert names == ["car_paint", "coated_plastic", "coated_rough_conductor"]
+    car = cmp.cases("surface_types")[0].template
+    assert isinstance(car.base, specs.Layer) and isinstance(car.base.base, specs.Diffuse)  # three levels
+
+
+@pytest.mark.unit
+def test_02_spec_per_mode_sets_every_level():
+    car = cmp.cases("surface_types")[0]
+    for mode in cmp.LAYER_MODES:
+        spec = car.spec(mode)
+        assert spec.mode == mode and spec.base.mode == mode
+        spec.validate()
+    # Auto decides per level: a diffuse base -> Fresnel Blend, a layered (specular) base -> Rough Coating.
+    auto = car.spec("AUTO")
+    assert specs.resolve_mode(auto) == "ROUGH_COATING" and specs.resolve_mode(auto.base) == "FRESNEL_BLEND"
+    with pytest.raises(specs.SpecError, match="mode"):
+        car.spec("PRINCIPLED_COAT")
+
+
+@pytest.mark.unit
+def test_03_truth_stack_relative_iors_and_optical_depth():
+    stack = cmp.cases("surface_types")[0].truth()
+    outer, inner = stack.shells
+    assert outer.ior_relative == pytest.approx(1.5) and inner.ior_relative == pytest.approx(1.8 / 1.5)
+    assert stack.base_outside_ior == pytest.approx(1.8)
+    assert not outer.absorbs and inner.absorbs
+    # tau = -ln(c) * d / radius; exp(-tau) = c^(d / radius)
+    th = cmp.cases("thickness")[-1]
+    (shell,) = th.truth().shells
+    for tau, c in zip(shell.optical_depth, th.template.top.absorption_color, strict=True):
+        assert math.exp(-tau) == pytest.approx(c ** 3.2)
+    # IOR 1: no interface, and the base sees air.
+    (s1,) = cmp.cases("ior")[0].truth().shells
+    assert not s1.has_interface and cmp.cases("ior")[0].truth().base_outside_ior == 1.0
+
+
+@pytest.mark.unit
+def test_04_shell_densities_subtract_the_enclosing_volume():
+    """Cycles adds nested volumes, so an inner shell gets its coefficient minus the outer one's."""
+    top = specs.Dielectric(absorption_color=(0.5, 0.5, 0.5))
+    mid = specs.Dielectric(ior=1.7, absorption_color=(0.25, 0.5, 0.125))
+    spec = specs.Layer(top=top, base=specs.Layer(top=mid, base=specs.Diffuse(), top_thickness=1.0), top_thickness=1.0)
+    stack = cmp.truth_stack(spec)
+    d = cmp.shell_densities(stack, 0.01)
+    ln2 = math.log(2.0)
+    assert d[0] == pytest.approx((100 * ln2,) * 3)
+    assert d[1] == pytest.approx((100 * ln2, 0.0, 200 * ln2))
+    # An inner layer absorbing less than the outer cannot be expressed by adding volumes.
+    spec_bad = specs.Layer(top=mid, base=specs.Layer(top=top, base=specs.Diffuse(), top_thickness=1.0),
+                           top_thickness=1.0)
+    with pytest.raises(specs.SpecError, match="absorbs less"):
+        cmp.shell_densities(cmp.truth_stack(spec_bad), 0.01)
+
+
+@pytest.mark.unit
+def test_05_truth_rejects_what_a_shell_cannot_model():
+    with pytest.raises(specs.SpecError, match="Dielectric"):
+        cmp.truth_stack(specs.Layer(top=specs.Diffuse(), base=specs.Diffuse()))
+    with pytest.raises(specs.SpecError, match="top_mix"):
+        cmp.truth_stack(specs.Layer(top=specs.Dielectric(), base=specs.Diffuse(), top_mix=0.5))
+    with pytest.raises(specs.SpecError, match="layers"):
+        cmp.truth_stack(specs.Diffuse())
+
+
+@pytest.mark.unit
+def test_06_principled_peer_matches_gold_and_coat():
+    inputs, bumps = cmp.cases("rough_coat")[0].peer()
+    # Gold's F0 from its complex IOR equals the Lama conductor's artistic reflectivity default.
+    assert inputs["Base Color"] == pytest.approx(specs.Conductor().reflectivity, abs=2e-3)
+    assert inputs["Metallic"] == 1.0 and inputs["Coat Weight"] == 1.0 and inputs["Coat IOR"] == 1.5
+    assert inputs["Coat Tint"] == pytest.approx(tuple(c ** 2 for c in cmp.PURPLE))  # round trip, d = 1
+    assert bumps["Coat Normal"] is not None and bumps["Normal"] is None
+    car_inputs, _ = cmp.cases("surface_types")[0].peer()
+    assert car_inputs["IOR"] == 1.8 and car_inputs["Coat IOR"] == 1.5 and car_inputs["Metallic"] == 0.0
+
+
+@pytest.mark.unit
+def test_07_fresnel_conductor_limits():
+    # k = 0 is a dielectric: F0 = ((n - 1) / (n + 1))^2, and every conductor reflects 1 at grazing.
+    assert cmp.fresnel_conductor(1.0, 1.5, 0.0) == pytest.approx(0.04)
+    assert cmp.fresnel_conductor(1e-9, 0.2, 3.4) == pytest.approx(1.0, abs=1e-6)
+
+
+@pytest.mark.unit
+def test_08_truth_key_changes_with_every_input():
+    base = {"truth": {"a": 1}, "samples": 16, "seed": 0}
+    k = cmp.truth_key(base)
+    assert k == cmp.truth_key(dict(base))
+    assert k != cmp.truth_key(dict(base, seed=1))
+    assert k != cmp.truth_key(dict(base, samples=32))
+
+
+@pytest.mark.unit
+def test_09_settings_validate_names():
+    s = cmp.settings_for("preview", sets=("ior",), samples=8)
+    assert s.samples == 8 and s.sets == ("ior",) and s.truth_samples == cmp.QUALITIES["preview"]["truth_samples"]
+    with pytest.raises(specs.SpecError, match="unknown set"):
+        cmp.settings_for("preview", sets=("nope",))
+    with pytest.raises(specs.SpecError, match="unknown mode"):
+        cmp.settings_for("preview", modes=("FRESNEL",))
+
+
+@pytest.mark.unit
+def test_10_report_summary_and_findings():
+    recs = [
+        {"set": "ior", "case": "a", "mode": "FRESNEL_BLEND", "rmse": 0.1, "rmse_down4": 0.02, "seconds": 1.0,
+         "noise_floor_rmse_down4": 0.005, "flip": 0.1},
+        {"set": "ior", "case": "a", "mode": "ROUGH_COATING", "rmse": 0.2, "rmse_down4": 0.05, "seconds": 2.0,
+         "noise_floor_rmse_down4": 0.005, "flip": 0.2},
+        {"set": "ior", "case": "a", "mode": "GROUND_TRUTH", "seconds": 10.0, "samples": 64},
+    ]
+    summary = cmp.summarize(recs)
+    assert summary["FRESNEL_BLEND"]["rmse"] == 0.1 and summary["ROUGH_COATING"]["seconds"] == 2.0
+    found = cmp.findings(recs)
+    assert [(f["mode"], f["case"]) for f in found] == [("ROUGH_COATING", "a")]
+    md = cmp.report_markdown(recs, [], cmp.settings_for("ci").to_dict(), {"ior": "ior/ior_sheet.png"}, 60.0, "5.0.1")
+    assert "| ROUGH COATING |" in md and "ior/ior_sheet.png" in md and "Findings" in md
+
+
+@pytest.mark.unit
+def test_11_progress_estimates_remaining_time():
+    lines = []
+    p = cmp.Progress([("truth", 1000), ("mode", 10), ("mode", 25)], lines.append)
+    p.finish(0, p.OVERHEAD + 10.0, "truth")
+    assert p.rate("truth") == pytest.approx(0.01)
+    p.finish(1, p.OVERHEAD + 1.0, "mode")
+    assert p.rate("mode") == pytest.approx(0.1)
+    assert "[2/3]" in lines[-1] and "remaining ~0:04" in lines[-1]  # 1.5 + 0.1 * 25
+
+
+@pytest.mark.unit
+def test_12_png_round_trip_and_contact_sheet_labels(tmp_path):
+    tile = np.full((20, 20, 3), 200, np.uint8)
+    img = sheets.contact_sheet("T", ["A ROW", "B"], ["C1", "C2"], [[tile, None], [tile, tile]],
+                               [["E 0.1", ""], ["", ""]])
+    path = tmp_path / "s.png"
+    sheets.write_png(img, str(path))
+    assert (sheets.read_png(str(path)) == img).all()
+    assert (img == sheets.MISSING).all(axis=2).any()  # the missing tile is visible
+    assert sheets.text_mask("AB").shape == (7, 11)
+
+
+# -- render: a CI-sized run of the script ------------------------------------------
+
+
+def _run_script(out, cache, *extra, timeout=240):
+    cmd = [sys.executable, SCRIPT, "--ci", "--out", str(out), "--cache-dir", str(cache), "--no-committed-cache", *extra]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO)
+    return proc
+
+
+@pytest.fixture(scope="module")
+def ci_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("comparison")
+    out, cache = root / "out", root / "cache"
+    proc = _run_script(out, cache)
+    return proc, out, cache
+
+
+@pytest.mark.render
+def test_20_ci_run_succeeds_and_writes_every_output(ci_run):
+    proc, out, _ = ci_run
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "remaining ~" in proc.stdout  # progress per render
+    doc = json.loads((out / "metrics.json").read_text())
+    recs = doc["records"]
+    assert not doc["failures"]
+    for set_name in cmp.SETS:
+        case = cmp.cases(set_name)[0]
+        modes = {r["mode"] for r in recs if r["set"] == set_name and r["case"] == case.name}
+        assert modes == set(cmp.ALL_MODES) | {cmp.GROUND_TRUTH}, set_name
+        assert (out / set_name / f"{set_name}_sheet.png").is_file()
+        assert (out / set_name / f"{set_name}_diff_sheet.png").is_file()
+        for mode in modes:
+            assert (out / set_name / case.name / f"{mode}.exr").is_file()
+            assert (out / set_name / case.name / f"{mode}.png").is_file()
+    assert (out / "report.md").read_text().count("| FRESNEL BLEND |") == 1
+    for r in recs:
+        assert {"set", "case", "mode", "seconds", "samples"} <= set(r)
+        if r["mode"] != cmp.GROUND_TRUTH:
+            for k in ("rmse", "mean_rel_error", "flip", "noise_floor_rmse"):
+                assert isinstance(r[k], float) and math.isfinite(r[k]), (r["mode"], k)
+
+
+@pytest.mark.render
+def test_21_images_parse_nan_free_and_metrics_use_a_different_truth(ci_run):
+    """The error is computed against the truth file, and that truth is not the mode's own image."""
+    from lama_layers.blender import render
+
+    proc, out, _ = ci_run
+    assert proc.returncode == 0
+    recs = json.loads((out / "metrics.json").read_text())["records"]
+    for set_name in cmp.SETS:
+        case_dir = out / set_name / cmp.cases(set_name)[0].name
+        truth = render.read_exr(str(case_dir / "GROUND_TRUTH.exr"))
+        seed0 = render.read_exr(str(case_dir / "GROUND_TRUTH_seed0.exr"))
+        seed1 = render.read_exr(str(case_dir / "GROUND_TRUTH_seed1.exr"))
+        assert not np.array_equal(seed0, seed1), "the two truth seeds must differ (noise floor)"
+        np.testing.assert_allclose(truth, (seed0 + seed1) / 2, atol=1e-6)
+        mask = sheets.read_png(str(case_dir / "mask.png"))[..., 0] > 127
+        assert 0 < mask.sum() < mask.size
+        for r in recs:
+            if r["set"] != set_name or r["mode"] == cmp.GROUND_TRUTH:
+                continue
+            img = render.read_exr(str(case_dir / f"{r['mode']}.exr"))
+            assert np.isfinite(img).all()
+            assert not np.array_equal(img[..., :3], truth[..., :3])
+            assert r["rmse"] > 0.0
+            assert metrics.rmse(img, truth, mask) == pytest.approx(r["rmse"], rel=1e-5)
+        sheet = sheets.read_png(str(out / set_name / f"{set_name}_sheet.png"))
+        assert 5 < sheet.mean() < 250  # neither black nor blown out
+
+
+@pytest.mark.render
+def test_22_second_run_reuses_cached_truths(ci_run, tmp_path):
+    proc, out, cache = ci_run
+    assert proc.returncode == 0
+    again = _run_script(tmp_path / "again", cache, "--sets", "rough_coat", "--modes", "PRINCIPLED_COAT")
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    recs = json.loads((tmp_path / "again" / "metrics.json").read_text())["records"]
+    (truth,) = [r for r in recs if r["mode"] == cmp.GROUND_TRUTH]
+    first = [r for r in json.loads((out / "metrics.json").read_text())["records"]
+             if r["mode"] == cmp.GROUND_TRUTH and r["set"] == "rough_coat"][0]
+    assert truth["cached"] and truth["cache_keys"] == first["cache_keys"]
+    assert "(cached)" in again.stdout
+
+
+@pytest.mark.render
+def test_23_failed_case_is_reported_and_run_continues(tmp_path, monkeypatch):
+    """A mode that raises is listed in failures; the others are still rendered; the script exits 1."""
+    import lama_layers
+
+    lama_layers.register()
+    from lama_layers.blender import comparison as bc
+
+    def broken(stage, case, mode):
+        raise RuntimeError("broken on purpose")
+
+    monkeypatch.setattr(bc, "setup_mode", broken)
+    settings = cmp.Settings(resolution=16, samples=2, truth_samples=2, sets=("bumpy_base",),
+                            modes=("FRESNEL_BLEND", cmp.PEER))
+    result = bc.run(str(tmp_path / "out"), settings, cache_dir=None, log=lambda m: None)
+    assert not result.ok
+    assert [(f["mode"], f["error"]) for f in result.failures] == [("FRESNEL_BLEND", "RuntimeError: broken on purpose")]
+    assert {r["mode"] for r in result.records} == {cmp.PEER, cmp.GROUND_TRUTH}
+    doc = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert doc["failures"][0]["mode"] == "FRESNEL_BLEND"
+    assert "broken on purpose" in (tmp_path / "out" / "report.md").read_text()
