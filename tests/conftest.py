@@ -21,7 +21,6 @@ def pytest_collection_modifyitems(items):
 @pytest.fixture(scope="session")
 def _addon():
     import bpy
-
     import lama_layers
     from lama_layers.blender import registration
 

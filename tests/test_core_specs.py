@@ -3,7 +3,6 @@
 import json
 
 import pytest
-
 from lama_layers.core import presets, specs
 
 pytestmark = pytest.mark.unit

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from lama_layers.core import presets, reference, specs
 
 from . import tolerances as tol

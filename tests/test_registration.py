@@ -6,9 +6,7 @@ pytestmark = pytest.mark.bpy
 
 
 def _lama_state(bpy):
-    from lama_layers.blender import menus
-
-    from lama_layers.blender import nodes
+    from lama_layers.blender import menus, nodes
 
     classes = [c.bl_idname for c in nodes.CLASSES if bpy.types.Node.bl_rna_get_subclass_py(c.bl_idname)]
     classes += [n for n in ("LAMA_OT_enable_osl", "LAMA_OT_convert_to_groups", "NODE_MT_lama_add")

@@ -43,6 +43,7 @@ import numpy as np
 import bmesh
 from mathutils import Vector
 
+from ..core import sheets
 from ..core import specs as specs_mod
 from . import render
 
@@ -979,9 +980,9 @@ def _fit_lines(text, scales, width):
     for i, line in enumerate(lines):
         line = line.upper()
         s = scales[min(i, len(scales) - 1)]
-        while s > 1 and text_width(line, s) > width:
+        while s > 1 and sheets.text_width(line, s) > width:
             s -= 1
-        if text_width(line, s) > width:
+        if sheets.text_width(line, s) > width:
             line = line[:max(0, (width + 1) // 6 - 2)] + ".."
         out.append((line, s))
     return out
@@ -994,13 +995,9 @@ def _lines_height(lines):
 def _draw_lines(image, lines, x, y, colours):
     y += 3
     for i, (line, s) in enumerate(lines):
-        draw_text(image, line, x, y + s, s, colours[min(i, len(colours) - 1)])
+        sheets.draw_text(image[..., :3], line, x, y + s, colours[min(i, len(colours) - 1)], s)
         y += 9 * s + 2
     return y
-
-
-def text_width(text, scale=1):
-    return max(0, 6 * len(text) - 1) * scale
 
 
 def _shrink(img, max_width):
@@ -1016,87 +1013,3 @@ def srgb_to_linear(x):
     out = np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4)).astype(np.float32)
     out[..., 3:] = x[..., 3:]
     return out
-
-
-# A 5x7 bitmap font (capitals, digits, a little punctuation): headless bpy has
-# no way to draw text into an image, and Blender's text objects would need a
-# render per label. Lower case is drawn as upper case; unknown characters as '?'.
-_FONT_ROWS = {
-    "A": ".###.|#...#|#...#|#####|#...#|#...#|#...#",
-    "B": "####.|#...#|#...#|####.|#...#|#...#|####.",
-    "C": ".###.|#...#|#....|#....|#....|#...#|.###.",
-    "D": "####.|#...#|#...#|#...#|#...#|#...#|####.",
-    "E": "#####|#....|#....|####.|#....|#....|#####",
-    "F": "#####|#....|#....|####.|#....|#....|#....",
-    "G": ".###.|#...#|#....|#.###|#...#|#...#|.####",
-    "H": "#...#|#...#|#...#|#####|#...#|#...#|#...#",
-    "I": ".###.|..#..|..#..|..#..|..#..|..#..|.###.",
-    "J": "..###|...#.|...#.|...#.|...#.|#..#.|.##..",
-    "K": "#...#|#..#.|#.#..|##...|#.#..|#..#.|#...#",
-    "L": "#....|#....|#....|#....|#....|#....|#####",
-    "M": "#...#|##.##|#.#.#|#.#.#|#...#|#...#|#...#",
-    "N": "#...#|#...#|##..#|#.#.#|#..##|#...#|#...#",
-    "O": ".###.|#...#|#...#|#...#|#...#|#...#|.###.",
-    "P": "####.|#...#|#...#|####.|#....|#....|#....",
-    "Q": ".###.|#...#|#...#|#...#|#.#.#|#..#.|.##.#",
-    "R": "####.|#...#|#...#|####.|#.#..|#..#.|#...#",
-    "S": ".####|#....|#....|.###.|....#|....#|####.",
-    "T": "#####|..#..|..#..|..#..|..#..|..#..|..#..",
-    "U": "#...#|#...#|#...#|#...#|#...#|#...#|.###.",
-    "V": "#...#|#...#|#...#|#...#|#...#|.#.#.|..#..",
-    "W": "#...#|#...#|#...#|#.#.#|#.#.#|#.#.#|.#.#.",
-    "X": "#...#|#...#|.#.#.|..#..|.#.#.|#...#|#...#",
-    "Y": "#...#|#...#|.#.#.|..#..|..#..|..#..|..#..",
-    "Z": "#####|....#|...#.|..#..|.#...|#....|#####",
-    "0": ".###.|#...#|#..##|#.#.#|##..#|#...#|.###.",
-    "1": "..#..|.##..|..#..|..#..|..#..|..#..|.###.",
-    "2": ".###.|#...#|....#|...#.|..#..|.#...|#####",
-    "3": "#####|...#.|..#..|...#.|....#|#...#|.###.",
-    "4": "...#.|..##.|.#.#.|#..#.|#####|...#.|...#.",
-    "5": "#####|#....|####.|....#|....#|#...#|.###.",
-    "6": "..##.|.#...|#....|####.|#...#|#...#|.###.",
-    "7": "#####|....#|...#.|..#..|.#...|.#...|.#...",
-    "8": ".###.|#...#|#...#|.###.|#...#|#...#|.###.",
-    "9": ".###.|#...#|#...#|.####|....#|...#.|.##..",
-    " ": ".....|.....|.....|.....|.....|.....|.....",
-    "-": ".....|.....|.....|.###.|.....|.....|.....",
-    "_": ".....|.....|.....|.....|.....|.....|#####",
-    ".": ".....|.....|.....|.....|.....|.##..|.##..",
-    ",": ".....|.....|.....|.....|.##..|..#..|.#...",
-    ":": ".....|.##..|.##..|.....|.##..|.##..|.....",
-    "/": "....#|....#|...#.|..#..|.#...|#....|#....",
-    "(": "...#.|..#..|.#...|.#...|.#...|..#..|...#.",
-    ")": ".#...|..#..|...#.|...#.|...#.|..#..|.#...",
-    "+": ".....|..#..|..#..|#####|..#..|..#..|.....",
-    "=": ".....|.....|#####|.....|#####|.....|.....",
-    ">": ".#...|..#..|...#.|....#|...#.|..#..|.#...",
-    "%": "##..#|##..#|...#.|..#..|.#...|#..##|#..##",
-    "'": "..#..|..#..|.#...|.....|.....|.....|.....",
-    "?": ".###.|#...#|....#|...#.|..#..|.....|..#..",
-}
-FONT = {ch: np.array([[c == "#" for c in row] for row in rows.split("|")], dtype=bool)
-        for ch, rows in _FONT_ROWS.items()}
-
-
-def text_mask(text, scale=1):
-    """Boolean mask (7*scale rows) of ``text`` in the built-in font, one blank column between glyphs."""
-    glyphs = [FONT.get(ch.upper(), FONT["?"]) for ch in text]
-    if not glyphs:
-        return np.zeros((7 * scale, 0), dtype=bool)
-    spaced = []
-    for g in glyphs:
-        spaced += [g, np.zeros((7, 1), dtype=bool)]
-    mask = np.concatenate(spaced[:-1], axis=1)
-    return np.kron(mask, np.ones((scale, scale), dtype=bool)).astype(bool)
-
-
-def draw_text(image, text, x, y, scale, colour):
-    """Stamp ``text`` into ``image`` (HxWx3/4 floats, top row first) at (x, y); clipped at the edges."""
-    mask = text_mask(text, scale)
-    h = min(mask.shape[0], image.shape[0] - y)
-    w = min(mask.shape[1], image.shape[1] - x)
-    if h <= 0 or w <= 0:
-        return image
-    region = image[y:y + h, x:x + w, :3]
-    region[mask[:h, :w]] = colour
-    return image

@@ -39,7 +39,8 @@ def osl_problem(scene):
     if scene.render.engine != "CYCLES":
         return f"render engine is {scene.render.engine}; Lama nodes need Cycles"
     if not scene.cycles.shading_system:
-        return "Cycles renders with SVM; Lama nodes need Open Shading Language (Render Properties > Open Shading Language)"
+        return ("Cycles renders with SVM; Lama nodes need Open Shading Language "
+                "(Render Properties > Open Shading Language)")
     if scene.cycles.device != "CPU":
         # OSL runs on CPU (and OptiX); CUDA/HIP/Metal/oneAPI silently fall back to SVM.
         prefs = bpy.context.preferences.addons.get("cycles")
@@ -97,14 +98,6 @@ def configure_cycles(scene, *, samples=16, resolution=(32, 32), seed=0, bounces=
     scene.view_settings.exposure = 0.0
     scene.view_settings.gamma = 1.0
     scene.display_settings.display_device = "sRGB"
-    scene.sequencer_colorspace_settings.name = "Linear Rec.709" if _has_cs("Linear Rec.709") else scene.sequencer_colorspace_settings.name
-
-
-def _has_cs(name):
-    try:
-        return name in bpy.types.ColorManagedSequencerColorspaceSettings.bl_rna.properties["name"].enum_items.keys()
-    except Exception:  # noqa: BLE001 - colour-space listing differs between builds; keep the default
-        return False
 
 
 def render_exr(scene, path):

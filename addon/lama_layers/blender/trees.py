@@ -316,8 +316,8 @@ def _absorption_volume(g, gin, ior, gout, x, y):
     safe = g.math("MAXIMUM", dens, 1e-9, x, y - 150)
     comb = g.node("ShaderNodeCombineColor", x + 150, y - 300)
     for i in range(3):
-        g.link(g.math("SUBTRACT", 1.0, g.math("DIVIDE", sig[i], safe, x, y - 300 - 120 * i), x + 100, y - 300 - 120 * i),
-               comb.inputs[i])
+        yi = y - 300 - 120 * i
+        g.link(g.math("SUBTRACT", 1.0, g.math("DIVIDE", sig[i], safe, x, yi), x + 100, yi), comb.inputs[i])
     vol = g.node("ShaderNodeVolumeAbsorption", x + 300, y)
     g.link(comb.outputs[0], vol.inputs["Color"])
     g.link(dens, vol.inputs["Density"])

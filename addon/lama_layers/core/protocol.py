@@ -46,7 +46,8 @@ BUILD_INPUTS = (
           "Relative IOR of the (smooth) interfaces the material is seen through, 1 = none: "
           "widens its lobe and refracts its view angle."),
     Field("above_normal", "VECTOR", (0.0, 0.0, 0.0),
-          "Shading normal of the interface above (a bumpy coat), (0,0,0) = flat: distorts the material seen through it."),
+          "Shading normal of the interface above (a bumpy coat), (0,0,0) = flat: "
+          "distorts the material seen through it."),
 )
 
 BUILD_OUTPUTS = (

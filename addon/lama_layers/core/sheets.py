@@ -66,6 +66,7 @@ _GLYPHS = {
     "<": "...#.\n..#..\n.#...\n#....\n.#...\n..#..\n...#.",
     ">": ".#...\n..#..\n...#.\n....#\n...#.\n..#..\n.#...",
     "?": ".###.\n#...#\n....#\n...#.\n..#..\n.....\n..#..",
+    "'": "..#..\n..#..\n.#...\n.....\n.....\n.....\n.....",
 }
 GLYPH_W, GLYPH_H = 5, 7
 _FONT = {ch: np.array([[c == "#" for c in row] for row in g.split("\n")], dtype=bool) for ch, g in _GLYPHS.items()}

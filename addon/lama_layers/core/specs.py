@@ -17,8 +17,7 @@ keys and wrong types raise :class:`SpecError` naming the key path.
 import dataclasses
 import json
 import math
-from dataclasses import dataclass, field
-from typing import Optional, Union
+from dataclasses import dataclass
 
 from . import presets
 
@@ -51,7 +50,7 @@ class Bump:
 class Diffuse:
     color: Color = (0.18, 0.18, 0.18)
     roughness: float = 0.0
-    bump: Optional[Bump] = None
+    bump: Bump | None = None
 
     def validate(self, path="diffuse"):
         _check_color(path + ".color", self.color, 0.0, 1.0)
@@ -62,7 +61,7 @@ class Diffuse:
 class Conductor:
     """Lama Conductor. ``preset`` (gold, silver, copper, aluminium) fills ior/extinction."""
 
-    preset: Optional[str] = None
+    preset: str | None = None
     tint: Color = (1.0, 1.0, 1.0)
     fresnel_mode: str = "scientific"
     ior: Color = presets.CONDUCTORS["gold"][0]
@@ -70,7 +69,7 @@ class Conductor:
     reflectivity: Color = (0.9450, 0.7772, 0.3737)
     edge_color: Color = (0.9979, 0.9813, 0.7523)
     roughness: float = 0.1
-    bump: Optional[Bump] = None
+    bump: Bump | None = None
 
     def __post_init__(self):
         if self.preset is not None:
@@ -103,7 +102,7 @@ class Dielectric:
     roughness: float = 0.1
     absorption_color: Color = (1.0, 1.0, 1.0)
     absorption_radius: float = 1.0
-    bump: Optional[Bump] = None
+    bump: Bump | None = None
 
     def validate(self, path="dielectric"):
         _check_choice(path + ".fresnel_mode", self.fresnel_mode, FRESNEL_MODES)
@@ -149,7 +148,7 @@ class Layer:
         return None
 
 
-Spec = Union[Diffuse, Conductor, Dielectric, Layer]
+Spec = Diffuse | Conductor | Dielectric | Layer
 SPEC_TYPES = (Diffuse, Conductor, Dielectric, Layer)
 KINDS = {"diffuse": Diffuse, "conductor": Conductor, "dielectric": Dielectric, "layer": Layer}
 
