@@ -103,3 +103,26 @@ def test_05_conductor_relative_ior_divides_n_and_k(scene, tmp_exr):
     expect = f0(n / 1.33, k / 1.33) / f0(n, k)
     got = water[centre].mean(0) / air[centre].mean(0)
     assert got == pytest.approx(expect, rel=0.03)
+
+
+def test_06_standalone_dielectric_absorbs_its_colour_at_its_radius(scene, blender, tmp_exr):
+    """A unit cube of IOR 1 (no refraction, no Fresnel) seen through against a white world:
+    one absorptionRadius of travel leaves exactly absorptionColor."""
+    from lama_layers import api
+    from lama_layers.blender import probe, render
+
+    colour = (0.5, 0.25, 0.8)
+    mat = api.build_material("glass", specs.Dielectric(ior=1.0, roughness=0.0, absorption_color=colour,
+                                                       absorption_radius=2.0))
+    probe.build(scene, mat, resolution=8, samples=16)
+    obj = blender.data.objects["lama_probe"]
+    mesh = blender.data.meshes.new("cube")
+    s = 0.5  # 2 units deep along the view axis (y): one absorptionRadius
+    verts = [(x, y, z) for x in (-s, s) for y in (-1.0, 1.0) for z in (-s, s)]
+    faces = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    mesh.from_pydata(verts, [], faces)
+    mesh.materials.append(mat)
+    obj.data = mesh
+    px, _ = render.render_exr(scene, tmp_exr())
+    centre = px[3:5, 3:5, :3].reshape(-1, 3).mean(0)
+    assert centre == pytest.approx(colour, abs=0.01)

@@ -73,6 +73,7 @@ OBJECT_NAME = "Lama Object"
 TRUTH_BASE_NAME = "Truth Base"
 TRUTH_SHELL_NAME = "Truth Shell {}"
 MAX_SHELLS = 2
+SHEET_TILE = 128  # contact-sheet tiles of smaller renders are enlarged (nearest) to about this size
 
 
 class ComparisonError(RuntimeError):
@@ -418,7 +419,8 @@ def truth_description(stage, case, settings, seed):
         "blender": bpy.app.version_string,
         "stage": STAGE,
         "truth": case.truth().describe(),
-        "materials": [tree_fingerprint(m.node_tree) for m in mats if m is not None],
+        # Hashed: the fingerprint holds whole OSL sources; the key only needs their identity.
+        "materials": cmp.truth_key([tree_fingerprint(m.node_tree) for m in mats if m is not None]),
         "resolution": settings.resolution,
         "samples": settings.truth_samples,
         "seed": seed,
@@ -705,9 +707,11 @@ def write_set_sheets(out_dir, set_name, case_list, settings, records):
         tiles.append(trow)
         captions.append(crow)
     res = settings.resolution
-    title = f"{set_name.upper()}: ERROR = RMSE 4X4 VS GROUND TRUTH, TIME PER RENDER"
+    zoom = max(1, SHEET_TILE // res)
+    tiles = [[None if t is None else sheets.upscale(t, zoom) for t in row] for row in tiles]
+    title = f"{set_name.upper()}: E = RMSE OF 4X4 BLOCKS VS GROUND TRUTH, SECONDS PER RENDER"
     sheet = sheets.contact_sheet(title, [cmp.MODE_LABELS[m] for m in rows], [c.label for c in cs], tiles, captions,
-                                 tile_size=(res, res))
+                                 tile_size=(res * zoom, res * zoom))
     path = os.path.join(out_dir, set_name, f"{set_name}_sheet.png")
     sheets.write_png(sheet, path)
     # Difference sheet: each render minus the truth.
@@ -717,10 +721,11 @@ def write_set_sheets(out_dir, set_name, case_list, settings, records):
         drow = []
         for c in cs:
             png = os.path.join(out_dir, set_name, c.name, mode + "_diff.png")
-            drow.append(sheets.read_png(png) if os.path.isfile(png) else None)
+            drow.append(sheets.upscale(sheets.read_png(png), zoom) if os.path.isfile(png) else None)
         dtiles.append(drow)
-    dsheet = sheets.contact_sheet(f"{set_name.upper()}: LUMINANCE - TRUTH, RED BRIGHTER, BLUE DARKER, FULL AT "
-                                  f"{sheets.DIFF_RANGE:g}", [cmp.MODE_LABELS[m] for m in drows],
-                                  [c.label for c in cs], dtiles, tile_size=(res, res))
+    dsheet = sheets.contact_sheet(f"{set_name.upper()}: LUMINANCE MINUS TRUTH ({sheets.DIFF_BLUR}X{sheets.DIFF_BLUR} "
+                                  f"BOX), RED BRIGHTER, BLUE DARKER, FULL AT {sheets.DIFF_RANGE:g}",
+                                  [cmp.MODE_LABELS[m] for m in drows], [c.label for c in cs], dtiles,
+                                  tile_size=(res * zoom, res * zoom))
     sheets.write_png(dsheet, os.path.join(out_dir, set_name, f"{set_name}_diff_sheet.png"))
     return path

@@ -109,16 +109,40 @@ def to_display(linear):
 
 # Signed difference images: luminance of (render - truth), blue where the
 # render is darker, red where it is brighter, full colour at DIFF_RANGE.
-DIFF_RANGE = 0.25
+# Both images are box-filtered over DIFF_BLUR x DIFF_BLUR pixels first: the
+# truth's per-pixel noise (DESIGN.md: far above a BSDF render's) would
+# otherwise hide the structure of the error.
+DIFF_RANGE = 0.1
+DIFF_BLUR = 3
 
 
-def difference_image(test, ref, scale=DIFF_RANGE):
-    """Display uint8 RGB of the signed luminance difference test - ref."""
-    d = np.clip((luminance(test) - luminance(ref)) / scale, -1.0, 1.0)
+def box_blur(img, k):
+    """k x k box filter (k odd) of an HxWxC float image, edges clamped."""
+    if k <= 1:
+        return np.asarray(img, dtype=np.float64)
+    a = np.asarray(img, dtype=np.float64)
+    r = k // 2
+    p = np.pad(a, ((r, r), (r, r), (0, 0)), mode="edge")
+    c = np.cumsum(np.cumsum(p, axis=0), axis=1)
+    c = np.pad(c, ((1, 0), (1, 0), (0, 0)))
+    h, w = a.shape[:2]
+    return (c[k:k + h, k:k + w] - c[:h, k:k + w] - c[k:k + h, :w] + c[:h, :w]) / (k * k)
+
+
+def difference_image(test, ref, scale=DIFF_RANGE, blur=DIFF_BLUR):
+    """Display uint8 RGB of the signed luminance difference test - ref (both box-filtered)."""
+    t = box_blur(np.asarray(test, dtype=np.float64)[..., :3], blur)
+    r = box_blur(np.asarray(ref, dtype=np.float64)[..., :3], blur)
+    d = np.clip((luminance(t) - luminance(r)) / scale, -1.0, 1.0)
     pos, neg = np.maximum(d, 0.0), np.maximum(-d, 0.0)
     # Diverging map through black: red (1, 0.25, 0.1) positive, blue (0.1, 0.45, 1) negative, display-encoded.
     rgb = (pos[..., None] * np.array([1.0, 0.25, 0.1]) + neg[..., None] * np.array([0.1, 0.45, 1.0]))
     return np.round(np.clip(rgb, 0.0, 1.0) ** (1 / 2.2) * 255.0).astype(np.uint8)
+
+
+def upscale(img, factor):
+    """Nearest-neighbour enlargement (small previews stay readable on a sheet)."""
+    return img if factor <= 1 else img.repeat(factor, axis=0).repeat(factor, axis=1)
 
 
 def write_png(rgb8, path):
@@ -185,7 +209,8 @@ def contact_sheet(title, row_labels, col_labels, tiles, captions=None, tile_size
     line = (GLYPH_H + 3) * scale
     label_w = max(text_width(s, scale) for s in row_labels) + 2 * pad
     cap_h = line if captions else 0
-    col_w = max(tw, max(text_width(s, scale) for s in col_labels)) + pad
+    cap_w = max((text_width(c or "") for row in (captions or []) for c in row), default=0)
+    col_w = max(tw, cap_w, max(text_width(s, scale) for s in col_labels)) + 2 * pad
     head = 2 * line + pad
     height = head + nrows * (th + cap_h + pad) + pad
     width = label_w + ncols * col_w + pad
