@@ -36,9 +36,10 @@ def lama(mode):
 
 
 def stack():
-    inner = specs.Layer(top=specs.Dielectric(ior=1.5, roughness=0.3), base=specs.Diffuse(color=(0.6, 0.1, 0.1)))
-    mid = specs.Layer(top=specs.Dielectric(ior=1.5, roughness=0.2), base=inner, mode="ROUGH_COATING")
-    return api.build_material("stack", specs.Layer(top=COAT, base=mid, mode="ROUGH_COATING", top_thickness=0.5))
+    """Three levels over the same gold: clear coat over a tinted varnish over gold."""
+    varnish = specs.Layer(top=specs.Dielectric(ior=1.6, roughness=0.3, absorption_color=(0.9, 0.8, 0.6)),
+                          base=GOLD, mode="ROUGH_COATING", top_thickness=0.3)
+    return api.build_material("stack", specs.Layer(top=COAT, base=varnish, mode="ROUGH_COATING", top_thickness=0.5))
 
 
 def principled():

@@ -54,6 +54,8 @@ def parse_args(argv):
     p.add_argument("--sets", type=_list, default=cmp.SETS, help=f"comma-separated, of {','.join(cmp.SETS)}")
     p.add_argument("--modes", type=_list, default=cmp.ALL_MODES,
                    help=f"comma-separated, of {','.join(cmp.ALL_MODES)} (the truth is always rendered)")
+    p.add_argument("--truth-only", action="store_true",
+                   help="render (or fetch from the cache) only the ground truths, e.g. to fill the committed cache")
     p.add_argument("--cases-per-set", type=int, help="keep only the first N cases of each set")
     p.add_argument("--cache-dir", default=DEFAULT_CACHE,
                    help="where truth renders are cached (default build/truth_cache)")
@@ -63,7 +65,7 @@ def parse_args(argv):
     p.add_argument("--write-stage", action="store_true",
                    help=f"also save the stage to {os.path.relpath(STAGE_BLEND, REPO)}")
     args = p.parse_args(argv)
-    args.modes = tuple(m.upper() for m in args.modes)
+    args.modes = () if args.truth_only else tuple(m.upper() for m in args.modes)
     quality = "ci" if args.ci else args.quality
     try:
         settings = cmp.settings_for(quality, resolution=args.resolution, samples=args.samples,

@@ -179,6 +179,34 @@ def test_12_png_round_trip_and_contact_sheet_labels(tmp_path):
     assert sheets.text_mask("AB").shape == (7, 11)
 
 
+@pytest.mark.unit
+def test_13_box_blur_and_difference_image():
+    img = np.zeros((9, 9, 3))
+    img[4, 4] = 9.0
+    blurred = sheets.box_blur(img, 3)
+    assert blurred[3:6, 3:6, 0] == pytest.approx(np.ones((3, 3))) and blurred[0, 0, 0] == 0.0
+    diff = sheets.difference_image(np.full((4, 4, 3), 0.6), np.full((4, 4, 3), 0.5))
+    assert diff.dtype == np.uint8 and (diff[..., 0] > diff[..., 2]).all()  # brighter -> red
+
+
+@pytest.mark.unit
+def test_14_script_argv_for_blender_and_python():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("comparison_set", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.script_argv(["/opt/blender/blender", "-b", "--python-exit-code", "1", "-P", SCRIPT, "--", "--ci"]) \
+        == ["--ci"]
+    assert mod.script_argv([SCRIPT, "--ci", "--out", "x"]) == ["--ci", "--out", "x"]
+    assert mod.script_argv(["blender", "-b", "-P", SCRIPT]) == []
+    args, settings = mod.parse_args(["--ci", "--sets", "ior,thickness", "--modes", "auto,principled_coat"])
+    assert settings.sets == ("ior", "thickness") and settings.modes == ("AUTO", "PRINCIPLED_COAT")
+    assert settings.per_set == 1
+    _, truth_only = mod.parse_args(["--truth-only"])
+    assert truth_only.modes == () and truth_only.quality == "preview"
+
+
 # -- render: a CI-sized run of the script ------------------------------------------
 
 
@@ -213,7 +241,8 @@ def test_20_ci_run_succeeds_and_writes_every_output(ci_run):
         for mode in modes:
             assert (out / set_name / case.name / f"{mode}.exr").is_file()
             assert (out / set_name / case.name / f"{mode}.png").is_file()
-    assert (out / "report.md").read_text().count("| FRESNEL BLEND |") == 1
+    report = (out / "report.md").read_text().splitlines()
+    assert sum(line.startswith("| FRESNEL BLEND |") for line in report) == 1  # one summary row per mode
     for r in recs:
         assert {"set", "case", "mode", "seconds", "samples"} <= set(r)
         if r["mode"] != cmp.GROUND_TRUTH:

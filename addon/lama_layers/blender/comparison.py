@@ -411,13 +411,58 @@ def _plain(v):
         return str(v)
 
 
+def rna_fingerprint(struct):
+    """Writable plain (bool/int/float/string/enum) RNA properties of ``struct`` as a dict."""
+    out = {}
+    for p in struct.bl_rna.properties:
+        if p.is_readonly or p.type not in ("BOOLEAN", "INT", "FLOAT", "STRING", "ENUM") or p.identifier == "name":
+            continue
+        out[p.identifier] = _plain(getattr(struct, p.identifier))
+    return out
+
+
+def scene_fingerprint(scene):
+    """The render-relevant state of the stage as built and configured *now*: every Cycles
+    setting, colour management, film, world nodes, lights, camera and visible objects.
+
+    So a change to ``render.configure_cycles`` or to the stage builder invalidates
+    cached truths even if nobody bumps STAGE_VERSION.
+    """
+    objs = {}
+    for o in scene.objects:
+        if o.hide_render:
+            continue
+        entry = {"type": o.type, "matrix": _plain([list(r) for r in o.matrix_world])}
+        if o.type == "LIGHT":
+            entry["light"] = rna_fingerprint(o.data)
+        elif o.type == "CAMERA":
+            entry["camera"] = rna_fingerprint(o.data)
+        elif o.type == "MESH":
+            entry["mesh"] = [len(o.data.vertices), len(o.data.polygons)]
+        objs[o.name] = entry
+    r = scene.render
+    return {
+        "cycles": rna_fingerprint(scene.cycles),
+        "view": rna_fingerprint(scene.view_settings),
+        "display": scene.display_settings.display_device,
+        "film": {"transparent": r.film_transparent, "x": r.resolution_x, "y": r.resolution_y,
+                 "percentage": r.resolution_percentage},
+        "world": tree_fingerprint(scene.world.node_tree) if scene.world else None,
+        "objects": objs,
+    }
+
+
 def truth_description(stage, case, settings, seed):
-    """Everything that changes a truth render's pixels (the cache key's input)."""
+    """Everything that changes a truth render's pixels (the cache key's input).
+
+    Call with the truth set up and Cycles configured for this render.
+    """
     mats = [o.material_slots[0].material for o in [stage.base, *stage.shells] if not o.hide_render]
     return {
         "truth_version": cmp.TRUTH_VERSION,
         "blender": bpy.app.version_string,
         "stage": STAGE,
+        "scene": cmp.truth_key(scene_fingerprint(stage.scene)),
         "truth": case.truth().describe(),
         # Hashed: the fingerprint holds whole OSL sources; the key only needs their identity.
         "materials": cmp.truth_key([tree_fingerprint(m.node_tree) for m in mats if m is not None]),
@@ -425,7 +470,6 @@ def truth_description(stage, case, settings, seed):
         "samples": settings.truth_samples,
         "seed": seed,
         "bounces": settings.truth_bounces,
-        "render": {"film_filter": 1.5, "clamp": 0.0, "engine": "CYCLES", "osl": True, "device": "CPU"},
     }
 
 
@@ -464,9 +508,13 @@ class TruthCache:
 # -- rendering -----------------------------------------------------------------------
 
 
-def render_to(stage, path, samples, seed, bounces, resolution):
+def configure(stage, samples, seed, bounces, resolution):
     render.configure_cycles(stage.scene, samples=samples, resolution=(resolution, resolution), seed=seed,
                             bounces=bounces)
+
+
+def render_to(stage, path, samples, seed, bounces, resolution):
+    configure(stage, samples, seed, bounces, resolution)
     px, seconds = render.render_exr(stage.scene, path)
     bad = ~np.isfinite(px[..., :3])
     if bad.any():
@@ -482,6 +530,7 @@ def render_truth(stage, case, settings, cache, log, done=None):
     setup_truth(stage, case)
     images, metas = [], []
     for i, seed in enumerate(settings.truth_seeds):
+        configure(stage, settings.truth_samples, seed, settings.truth_bounces, settings.resolution)
         desc = truth_description(stage, case, settings, seed)
         key = cmp.truth_key(desc)
         hit = cache.lookup(key)

@@ -3,7 +3,7 @@
 import bpy
 
 from ..core import protocol, specs
-from . import nodes, trees
+from . import trees
 
 # spec field -> socket label, per node kind
 _SOCKETS = {
@@ -95,6 +95,3 @@ def evaluate_under(tree, lama_socket, outside_ior, location=(300, -200)):
     ev.inputs["outside_ior"].default_value = outside_ior
     return ev.outputs["bsdf"]
 
-
-def lama_nodes(tree):
-    return [n for n in tree.nodes if isinstance(n, nodes.LamaNodeMixin)]

@@ -5,15 +5,11 @@ import bpy
 from ..core import nodespec, presets
 from . import render, trees
 
-
-def _fresnel_items_conductor():
-    return (("0", "Scientific", "Complex IOR and extinction (measured n, k)"),
-            ("1", "Artistic", "Reflectivity and edge colour (Gulbrandsen)"))
-
-
-def _fresnel_items_dielectric():
-    return (("0", "Artistic", "Reflectivity at normal incidence"),
-            ("1", "Scientific", "Index of refraction"))
+# Fresnel Mode values follow the OSL ints (and MaterialX's Lama enums, which differ per node).
+CONDUCTOR_FRESNEL = (("0", "Scientific", "Complex IOR and extinction (measured n, k)"),
+                     ("1", "Artistic", "Reflectivity and edge colour (Gulbrandsen)"))
+DIELECTRIC_FRESNEL = (("0", "Artistic", "Reflectivity at normal incidence"),
+                      ("1", "Scientific", "Index of refraction"))
 
 
 def _set_input(node, label, value):
@@ -101,7 +97,7 @@ class ShaderNodeLamaConductor(LamaNodeMixin, bpy.types.ShaderNodeCustomGroup):
         items=[("CUSTOM", "Custom", "Keep the IOR and Extinction inputs")]
         + [(k.upper(), k.capitalize(), f"Measured {k}") for k in presets.CONDUCTORS],
         default="CUSTOM", update=_conductor_preset_update)
-    fresnel_mode: bpy.props.EnumProperty(name="Fresnel Mode", items=_fresnel_items_conductor(), default="0",
+    fresnel_mode: bpy.props.EnumProperty(name="Fresnel Mode", items=CONDUCTOR_FRESNEL, default="0",
                                          update=_fresnel_update)
 
     def init(self, context):
@@ -121,7 +117,7 @@ class ShaderNodeLamaDielectric(LamaNodeMixin, bpy.types.ShaderNodeCustomGroup):
     bl_label = "Lama Dielectric"
     lama_kind = "dielectric"
 
-    fresnel_mode: bpy.props.EnumProperty(name="Fresnel Mode", items=_fresnel_items_dielectric(), default="1",
+    fresnel_mode: bpy.props.EnumProperty(name="Fresnel Mode", items=DIELECTRIC_FRESNEL, default="1",
                                          update=_fresnel_update)
 
     def init(self, context):

@@ -613,6 +613,23 @@ def report_markdown(records, failures, settings, sheets, total_seconds, blender_
     lines.append("")
     lines.append("Ground-truth seconds are the original render time of both seeds, also when read from the cache.")
     lines.append("")
+    truths = [r for r in records if r.get("mode") == GROUND_TRUTH]
+    if truths:
+        lines.append("## Ground-truth noise (measured from its two seeds)")
+        lines.append("")
+        lines.append("`seed-to-seed RMSE` compares the two truth renders pixel by pixel (the figure DESIGN.md "
+                     "quotes); the floors are what the two-seed average's own noise adds to each error.")
+        lines.append("")
+        lines.append("| case | spp per seed | seed-to-seed RMSE | floor RMSE | floor RMSE 4×4 | floor mean-lum. | "
+                     "floor FLIP | seconds | cached |")
+        lines.append("|---|---:|---:|---:|---:|---:|---:|---:|---|")
+        for r in truths:
+            lines.append(f"| {r['set']}/{r['case']} | {r.get('samples_per_seed')} | {_fmt(r.get('truth_seed_rmse'))} "
+                         f"| {_fmt(r.get('noise_floor_rmse'))} | {_fmt(r.get('noise_floor_rmse_down4'))} "
+                         f"| {_fmt(r.get('noise_floor_region_mean_rel_error'), 4)} "
+                         f"| {_fmt(r.get('noise_floor_flip'), 3)} | {_fmt(r.get('seconds'), 1)} "
+                         f"| {'yes' if r.get('cached') else 'no'} |")
+        lines.append("")
     found = findings(records)
     lines.append("## Findings: a coating mode less accurate than Fresnel Blend")
     lines.append("")
