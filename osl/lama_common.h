@@ -65,31 +65,12 @@ float lama_fresnel(float cos_i, float eta)
     return 0.5 * a * a * (1.0 + b * b);
 }
 
-// Hemispherical average of lama_fresnel for eta in [1, 3] (d'Eon's fit, as
-// quoted by OpenPBR's coat darkening section).
-float lama_fresnel_avg(float eta)
-{
-    float e = clamp(eta, 1.0, 3.0);
-    if (e < 1.0 + 1e-4)
-        return 0.0;  // the fit is 0.0017 at 1: no interface reflects nothing
-    return max(log((10893.0 * e - 1438.2) / (-774.4 * e * e + 10212.0 * e + 1.0)), 0.0);
-}
-
 // Cosine of the view ray refracted into a top of relative IOR eta >= 1 (Snell);
 // never below sqrt(1 - 1/eta^2), so 1/cos stays finite except at eta = 1.
 float lama_refracted_cos(float cos_o, float eta)
 {
     float c = clamp(cos_o, 1e-4, 1.0);
     return sqrt(max(1.0 - (1.0 - c * c) / (eta * eta), 1e-8));
-}
-
-// Mean of 1/cos inside the top for light arriving cosine-weighted from the
-// whole hemisphere: integral of 2 mu / mu'(mu) dmu = 2 eta^2 (1 - sqrt(1 - 1/eta^2)).
-// The light-side path length of a diffuse base (light direction is unknown in OSL).
-float lama_mean_inv_cos(float eta)
-{
-    float e = max(eta, 1.0);
-    return 2.0 * e * e * (1.0 - sqrt(max(1.0 - 1.0 / (e * e), 0.0)));
 }
 
 // Transmittance c^(length / radius): absorption_color is reached after
@@ -102,30 +83,69 @@ color lama_transmittance(color c, float length_over_radius)
     return pow(clamp(c, 0.0, 1.0), length_over_radius);
 }
 
+// Light exchanged between a diffuse base and the coat above it, all bounces
+// in the thin-layer limit (Weidlich & Wilkie's assumptions, pbrt-v4's
+// LayeredBxDF without scattering in the medium): light scattered up by the
+// base, cosine-distributed inside the coat, leaves with
+//     e_out = int_{mu_c}^1 2 mu tau(mu) (1 - F_int(mu)) dmu
+// and comes back down (internal reflection, TIR below mu_c) with
+//     r_in = int_0^1 2 mu tau(mu)^2 dmu - int_{mu_c}^1 2 mu tau(mu)^2 (1 - F_int(mu)) dmu,
+// tau(mu) = c^(x / mu), x = thickness / radius. Written so that without
+// absorption e_out + r_in = 1 exactly (a lossless stack keeps its energy).
+// 4-point Gauss-Legendre on each interval; on [mu_c, 1] in s with
+// mu = mu_c + (1 - mu_c) s^2, which removes the sqrt(mu - mu_c) of the Fresnel
+// transmission at the critical angle: e_out within 3e-4 of the exact integral
+// (tests/test_core_reference.py).
+void lama_diffuse_exchange(float eta, color c, float x, output color e_out, output color r_in)
+{
+    float gx[4] = { -0.8611363116, -0.3399810436, 0.3399810436, 0.8611363116 };
+    float gw[4] = { 0.3478548451, 0.6521451549, 0.6521451549, 0.3478548451 };
+    float mu_c = sqrt(max(1.0 - 1.0 / (eta * eta), 0.0));
+    color all = color(0.0);
+    e_out = color(0.0);
+    color escaped2 = color(0.0);
+    for (int i = 0; i < 4; ++i) {
+        float m = 0.5 * (gx[i] + 1.0);  // on [0, 1]
+        color t = lama_transmittance(c, x / m);
+        all += 0.5 * gw[i] * 2.0 * m * t * t;
+        float u = mu_c + (1.0 - mu_c) * m * m;  // on [mu_c, 1]
+        float du = 0.5 * gw[i] * (1.0 - mu_c) * 2.0 * m;
+        color tu = lama_transmittance(c, x / u);
+        float T = 1.0 - lama_fresnel(u, 1.0 / eta);
+        e_out += du * 2.0 * u * tu * T;
+        escaped2 += du * 2.0 * u * tu * tu * T;
+    }
+    r_in = max(all - escaped2, color(0.0));
+}
+
 // Weight of the base under a coating, beyond the view-side Fresnel that
-// Cycles' layer() already applies (LAYERING_PHYSICS.md sections 2, 8):
-//   tau            absorption along both refracted rays; the view ray is exact,
-//                  the light ray is the mirror of it for a smooth base and the
-//                  cosine-weighted mean for a rough/diffuse one;
-//   (1 - K)        light-side Fresnel transmission: smooth base -> T(cos_o)
-//                  (mirror-symmetric rays); rough base -> the hemispherical
-//                  transmission times the 1/eta^2 of the exit cone;
-//   1/(1 - E K)    inter-reflections between base and coat (OpenPBR darkening).
-// base_roughness in [0, 1] blends the smooth and rough estimates (1 = diffuse).
+// Cycles' layer() already applies (LAYERING_PHYSICS.md sections 1, 2, 8):
+//   smooth base:  the light ray mirrors the view ray, both cross the coat at
+//                 the refracted angle:  tau^2 (1 - F) / (1 - E tau^2 F);
+//   diffuse base: the view ray crosses once, light is exchanged over the whole
+//                 hemisphere inside:    tau e_out / (1 - E r_in);
+// 1/(1 - E ...) sums the inter-reflections between base (albedo E) and coat.
+// base_roughness in [0, 1] blends the two (1 = diffuse).
 color lama_coating_weight(float cos_o, float eta, color absorption_color, float absorption_radius,
                           float thickness, float base_roughness, color base_albedo)
 {
     float e = max(eta, 1.0);
     float r_b = clamp(base_roughness, 0.0, 1.0);
-    float mu_t = lama_refracted_cos(cos_o, e);
-    float inv_mu_i = mix(1.0 / mu_t, lama_mean_inv_cos(e), r_b);
-    float path = max(thickness, 0.0) / max(absorption_radius, 1e-6) * (1.0 / mu_t + inv_mu_i);
-    color tau = lama_transmittance(absorption_color, path);
-    float K_s = lama_fresnel(cos_o, e);
-    float K_r = 1.0 - (1.0 - lama_fresnel_avg(e)) / (e * e);
-    float K = mix(K_s, K_r, r_b);
-    color E = clamp(base_albedo, 0.0, 1.0) * tau;
-    return tau * (1.0 - K) / max(1.0 - E * K, 1e-6);  // K = 1 (grazing): 0, not 0/0
+    float x = max(thickness, 0.0) / max(absorption_radius, 1e-6);
+    color E = clamp(base_albedo, 0.0, 1.0);
+    color tau = lama_transmittance(absorption_color, x / lama_refracted_cos(cos_o, e));
+    color w_smooth = color(0.0);
+    if (r_b < 1.0) {
+        float F = lama_fresnel(cos_o, e);
+        w_smooth = tau * tau * (1.0 - F) / max(1.0 - E * tau * tau * F, 1e-6);
+    }
+    color w_diffuse = color(0.0);
+    if (r_b > 0.0) {
+        color e_out, r_in;
+        lama_diffuse_exchange(e, absorption_color, x, e_out, r_in);
+        w_diffuse = tau * e_out / max(1.0 - E * r_in, 1e-6);
+    }
+    return mix(w_smooth, w_diffuse, r_b);
 }
 
 // -- a base seen through a coat (Rough and Smooth Coating) ----------------------

@@ -9,11 +9,6 @@ pytestmark = pytest.mark.unit
 COS = np.linspace(0.0, 1.0, 101)  # includes exactly grazing
 
 
-@pytest.mark.parametrize("eta", [1.0, 1.1, 1.33, 1.5, 2.0, 3.0])
-def test_01_fresnel_average_fit_matches_integral(eta):
-    assert ref.lama_fresnel_avg(eta) == pytest.approx(ref.fresnel_avg_exact(eta), abs=2e-3)
-
-
 def test_02_fresnel_known_values():
     assert ref.lama_fresnel(1.0, 1.5) == pytest.approx(0.04, abs=1e-6)
     assert ref.lama_fresnel(0.0, 1.5) == pytest.approx(1.0)
@@ -63,12 +58,24 @@ def test_08_grazing_path_stays_finite_through_refraction():
     assert mu_t == pytest.approx(np.sqrt(1 - 1 / 1.5**2), rel=1e-3)
 
 
-def test_09_mean_inverse_cosine():
-    assert ref.lama_mean_inv_cos(1.0) == pytest.approx(2.0)
-    mu = (np.arange(20000) + 0.5) / 20000
-    eta = 1.5
-    numeric = np.mean(2 * mu / ref.lama_refracted_cos(mu, eta))
-    assert ref.lama_mean_inv_cos(eta) == pytest.approx(numeric, rel=1e-3)
+@pytest.mark.parametrize("eta", [1.0, 1.33, 1.5, 2.0, 3.0])
+def test_09_diffuse_exchange_conserves_energy_and_matches_the_mean_fresnel(eta):
+    e_out, r_in = ref.lama_diffuse_exchange(eta, (1, 1, 1), 0.0)
+    assert np.allclose(e_out + r_in, 1.0)
+    # light leaving a Lambertian under a smooth interface: (1 - F_avg) / eta^2
+    assert e_out == pytest.approx(np.full(3, (1 - ref.fresnel_avg_exact(eta)) / eta**2), abs=3e-4)
+
+
+@pytest.mark.parametrize("eta", [1.33, 1.5, 2.0, 3.0])
+@pytest.mark.parametrize("colour, depth", [((0.9, 0.5, 0.1), 1.0), ((0.9, 0.5, 0.1), 3.2), ((1, 1, 1), 0.0)])
+def test_11_coating_over_lambert_is_exact_in_the_thin_layer_limit(eta, colour, depth):
+    """F + (1 - F) w rho against the all-bounce integral of coated_lambert_albedo."""
+    mu = np.linspace(0.05, 1.0, 20)
+    f = ref.lama_fresnel(mu, eta)[:, None]
+    w = ref.base_weight("SMOOTH_COATING", mu, top_ior=eta, absorption_color=colour, top_thickness=depth,
+                        base_is_diffuse=True, base_albedo=(0.8, 0.8, 0.8))
+    exact = ref.coated_lambert_albedo(mu, eta, 0.8, colour, depth)
+    assert np.abs(f + (1 - f) * w * 0.8 - exact).max() < 1e-3
 
 
 def test_10_artistic_ior_round_trip():

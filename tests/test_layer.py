@@ -205,3 +205,27 @@ def test_10_same_node_feeds_two_layers_and_a_layer_can_be_a_top(blender, scene, 
     px, _ = probe.render_material(scene, mat, tmp_exr(), resolution=RES, samples=8)
     assert np.isfinite(px).all()
     assert 0.05 < px[_inside()].mean() <= tol.FURNACE_MAX
+
+
+@pytest.mark.parametrize("depth", [1.0, 3.2])
+def test_11_smooth_coat_over_diffuse_against_the_exact_layered_albedo(furnace, depth):
+    """Weidlich & Wilkie's thickness sweep in the furnace: a red absorbing smooth coat over
+    a Lambertian, against the all-bounce thin-layer integral (reference.coated_lambert_albedo).
+
+    Our coatings reduce to that integral except for the top's albedo, which Cycles takes from
+    its LUT (measured difference 0.0012); Fresnel Blend, which ignores absorption, is far off.
+    """
+    from lama_layers.blender import probe
+
+    coat = specs.Dielectric(ior=1.5, roughness=0.0, absorption_color=(0.9, 0.3, 0.2))
+    base = specs.Diffuse(color=(0.8, 0.8, 0.8))
+    cos = probe.cos_view(RES)
+    m = _inside()
+    exact = reference.coated_lambert_albedo(cos[m], 1.5, 0.8, coat.absorption_color, depth)
+    err = {}
+    for mode in ("SMOOTH_COATING", "ROUGH_COATING", "FRESNEL_BLEND"):
+        px = furnace(specs.Layer(top=coat, base=base, mode=mode, top_thickness=depth))
+        err[mode] = float(np.abs(px[m].mean(0) - exact.mean(0)).max())
+    assert err["SMOOTH_COATING"] < tol.LAYERED_ALBEDO_EXACT
+    assert err["ROUGH_COATING"] < tol.LAYERED_ALBEDO_EXACT  # the top is smooth: the clamp changes nothing
+    assert err["FRESNEL_BLEND"] > 10 * err["SMOOTH_COATING"]

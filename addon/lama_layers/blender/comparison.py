@@ -51,8 +51,15 @@ from ..core import comparison as cmp
 from ..core import metrics, sheets, specs
 from . import render
 
-STAGE_VERSION = 3
-SHELL_GAP = 0.01  # shell thickness relative to the sphere radius: thin against the bump and the pixel size
+STAGE_VERSION = 4
+# Shell thickness relative to the sphere radius. The Lama renders use a sphere
+# of the outer shell's size, so the truth's base sits this much deeper.
+# Measured (64^2, gold, IOR 1 = no interface, so truth and mode should agree):
+# a gap of 0.01 alone gave a 4x4-block RMSE of 0.0195 -- the reflected horizon
+# moves with the radius -- against 0.0014 at equal radii (the noise floor is
+# 0.0009). 0.001 shifts the image by ~0.03 px at 64^2 and leaves the volume
+# homogeneous, which Cycles integrates analytically whatever its density.
+SHELL_GAP = 0.001
 STAGE = {
     "version": STAGE_VERSION,
     "sphere": {"segments": 128, "rings": 64, "radius": 1.0},
@@ -659,9 +666,16 @@ def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_
                     setup_mode(stage, case, mode)
                 path = os.path.join(cdir, mode + ".exr")
                 img, seconds = render_to(stage, path, settings.samples, 0, settings.bounces, settings.resolution)
+                # A 1-sample render of the same material measures the fixed cost of a render call
+                # (sync, OSL compile and JIT: 1-2 s here), so the per-sample cost of the modes can be
+                # compared apart from it.
+                _, seconds_1 = render_to(stage, os.path.join(_tmpdir(), "one_sample.exr"), 1, 0, settings.bounces,
+                                         settings.resolution)
                 sheets.write_png(sheets.to_display(img), os.path.join(cdir, mode + ".png"))
                 rec = _record(case, mode, settings)
-                rec.update(seconds=seconds, samples=settings.samples, bounces=settings.bounces)
+                rec.update(seconds=seconds, samples=settings.samples, bounces=settings.bounces,
+                           seconds_overhead=seconds_1,
+                           seconds_per_sample=max(0.0, seconds - seconds_1) / max(1, settings.samples - 1))
                 if truth is None:
                     raise ComparisonError("no ground truth to compare with (its render failed, see above)")
                 if np.array_equal(img[..., :3], truth[..., :3].astype(np.float32)):

@@ -59,7 +59,7 @@ MODE_LABELS = {
 # Bump this whenever the truth's modelling changes (shell geometry, volume
 # convention, lighting of the truth, ...): it is part of every truth cache key,
 # so stale cached truths are never reused (see lama_layers.blender.comparison).
-TRUTH_VERSION = "truth-3"
+TRUTH_VERSION = "truth-4"
 
 # Colours of the sets (linear). Chosen so every coat is clearly visible at
 # top_thickness = 1 without hiding the base: round-trip transmittance at
@@ -400,7 +400,7 @@ def principled_equivalent(spec):
 # noisier), rendered with two seeds for the noise floor and cached.
 QUALITIES = {
     "ci": {"resolution": 24, "samples": 8, "truth_samples": 16, "per_set": 1},
-    "preview": {"resolution": 64, "samples": 64, "truth_samples": 1024, "per_set": None},
+    "preview": {"resolution": 64, "samples": 256, "truth_samples": 1024, "per_set": None},
     "final": {"resolution": 128, "samples": 256, "truth_samples": 8192, "per_set": None},
 }
 TRUTH_SEEDS = (0, 1)
@@ -535,7 +535,8 @@ def summarize(records):
         if not rs:
             continue
         row = {"cases": len(rs), "seconds": _mean([r.get("seconds") for r in rs]),
-               "samples": _mean([r.get("samples") for r in rs])}
+               "samples": _mean([r.get("samples") for r in rs]),
+               "seconds_per_sample": _mean([r.get("seconds_per_sample") for r in rs])}
         for m in SUMMARY_METRICS:
             row[m] = _mean([r.get(m) for r in rs])
             row["noise_floor_" + m] = _mean([r.get("noise_floor_" + m) for r in rs])
@@ -568,6 +569,10 @@ def _mean(values):
     return sum(vs) / len(vs) if vs else None
 
 
+def _ms(seconds):
+    return "–" if seconds is None else f"{1000.0 * seconds:.2f}"
+
+
 def _fmt(v, digits=4):
     if v is None:
         return "–"
@@ -595,8 +600,8 @@ def report_markdown(records, failures, settings, sheets, total_seconds, blender_
     lines.append("")
     summary = summarize(records)
     lines.append("| mode | cases | RMSE | RMSE 4×4 (floor) | mean-luminance error (floor) | mean rel. error "
-                 "| FLIP (floor) | seconds | spp |")
-    lines.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+                 "| FLIP (floor) | seconds | ms per sample | spp |")
+    lines.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for mode, row in summary.items():
         if mode == GROUND_TRUTH:
             continue
@@ -605,13 +610,17 @@ def report_markdown(records, failures, settings, sheets, total_seconds, blender_
             f"| {_fmt(row['rmse_down4'])} ({_fmt(row['noise_floor_rmse_down4'])}) "
             f"| {_fmt(row['region_mean_rel_error'], 3)} ({_fmt(row['noise_floor_region_mean_rel_error'], 3)}) "
             f"| {_fmt(row['mean_rel_error'], 3)} | {_fmt(row['flip'], 3)} ({_fmt(row['noise_floor_flip'], 3)}) "
-            f"| {_fmt(row['seconds'], 2)} | {_fmt(row['samples'], 0)} |")
+            f"| {_fmt(row['seconds'], 2)} | {_ms(row['seconds_per_sample'])} | {_fmt(row['samples'], 0)} |")
     if GROUND_TRUTH in summary:
         row = summary[GROUND_TRUTH]
+        per_sample = row["seconds"] / row["samples"] if row["seconds"] and row["samples"] else None
         lines.append(f"| {MODE_LABELS[GROUND_TRUTH]} | {row['cases']} | – | – | – | – | – "
-                     f"| {_fmt(row['seconds'], 2)} | {_fmt(row['samples'], 0)} |")
+                     f"| {_fmt(row['seconds'], 2)} | {_ms(per_sample)} | {_fmt(row['samples'], 0)} |")
     lines.append("")
-    lines.append("Ground-truth seconds are the original render time of both seeds, also when read from the cache.")
+    lines.append("`seconds` is the whole render call; `ms per sample` leaves out its fixed cost (scene sync, OSL "
+                 "compile), measured by a 1-sample render of the same material. Ground-truth seconds are the "
+                 "original render time of both seeds, also when read from the cache. The mode renders carry "
+                 "their own sampling noise too (not in the floor).")
     lines.append("")
     truths = [r for r in records if r.get("mode") == GROUND_TRUTH]
     if truths:

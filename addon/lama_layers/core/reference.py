@@ -52,12 +52,6 @@ def lama_fresnel(cos_i, eta):
     return np.where(np.abs(eta - 1.0) < 1e-4, 0.0, f)  # no interface: nothing reflects, even at grazing
 
 
-def lama_fresnel_avg(eta):
-    e = np.clip(eta, 1.0, 3.0)
-    fit = np.maximum(np.log((10893.0 * e - 1438.2) / (-774.4 * e * e + 10212.0 * e + 1.0)), 0.0)
-    return np.where(e < 1.0 + 1e-4, 0.0, fit)  # the fit is 0.0017 at 1: no interface reflects nothing
-
-
 def fresnel_avg_exact(eta, n=4096):
     """2 * integral of F(mu) mu dmu, by the midpoint rule: checks the fit above."""
     mu = (np.arange(n) + 0.5) / n
@@ -69,11 +63,6 @@ def lama_refracted_cos(cos_o, eta):
     return np.sqrt(np.maximum(1.0 - (1.0 - c * c) / (eta * eta), 1e-8))
 
 
-def lama_mean_inv_cos(eta):
-    e = np.maximum(eta, 1.0)
-    return 2.0 * e * e * (1.0 - np.sqrt(np.maximum(1.0 - 1.0 / (e * e), 0.0)))
-
-
 def lama_transmittance(c, length_over_radius):
     """c^(length / radius) per channel; no path means no absorption, whatever the colour."""
     length = np.asarray(length_over_radius, float)[..., None]
@@ -81,20 +70,38 @@ def lama_transmittance(c, length_over_radius):
     return np.where(length <= 0.0, 1.0, np.power(c, np.maximum(length, 0.0)))
 
 
+_GX, _GW = np.polynomial.legendre.leggauss(4)
+
+
+def lama_diffuse_exchange(eta, c, x):
+    """(e_out, r_in) of a diffuse base under the coat, 4-point Gauss-Legendre as in the OSL."""
+    c = np.asarray(c, float)
+    mu_c = np.sqrt(max(1.0 - 1.0 / (eta * eta), 0.0))
+    m = 0.5 * (_GX + 1.0)
+    u = mu_c + (1.0 - mu_c) * m * m  # see the OSL: removes the sqrt at the critical angle
+    du = (0.5 * _GW * (1.0 - mu_c) * 2.0 * m)[:, None]
+    t = lama_transmittance(c, x / m)
+    tu = lama_transmittance(c, x / u)
+    T = (1.0 - lama_fresnel(u, 1.0 / eta))[:, None]
+    all_ = np.sum(0.5 * _GW[:, None] * 2 * m[:, None] * t * t, axis=0)
+    e_out = np.sum(du * 2 * u[:, None] * tu * T, axis=0)
+    escaped2 = np.sum(du * 2 * u[:, None] * tu * tu * T, axis=0)
+    return e_out, np.maximum(all_ - escaped2, 0.0)
+
+
 def lama_coating_weight(cos_o, eta, absorption_color, absorption_radius, thickness, base_roughness, base_albedo):
     """Base weight under a coating (beyond layer()'s view-side Fresnel); shape (..., 3)."""
     cos_o = np.asarray(cos_o, float)
-    e = np.maximum(eta, 1.0)
-    r_b = np.clip(base_roughness, 0.0, 1.0)
-    mu_t = lama_refracted_cos(cos_o, e)
-    inv_mu_i = (1.0 / mu_t) * (1.0 - r_b) + lama_mean_inv_cos(e) * r_b
-    path = max(thickness, 0.0) / max(absorption_radius, 1e-6) * (1.0 / mu_t + inv_mu_i)
-    tau = lama_transmittance(absorption_color, path)
-    K_s = lama_fresnel(cos_o, e)
-    K_r = 1.0 - (1.0 - lama_fresnel_avg(e)) / (e * e)
-    K = (K_s * (1.0 - r_b) + K_r * r_b)[..., None]
-    E = np.clip(np.asarray(base_albedo, float), 0.0, 1.0) * tau
-    return tau * (1.0 - K) / np.maximum(1.0 - E * K, 1e-6)  # K = 1 (grazing): 0, not 0/0
+    e = max(eta, 1.0)
+    r_b = float(np.clip(base_roughness, 0.0, 1.0))
+    x = max(thickness, 0.0) / max(absorption_radius, 1e-6)
+    E = np.clip(np.asarray(base_albedo, float), 0.0, 1.0)
+    tau = lama_transmittance(absorption_color, x / lama_refracted_cos(cos_o, e))
+    F = lama_fresnel(cos_o, e)[..., None]
+    w_smooth = tau * tau * (1.0 - F) / np.maximum(1.0 - E * tau * tau * F, 1e-6)
+    e_out, r_in = lama_diffuse_exchange(e, absorption_color, x)
+    w_diffuse = tau * e_out / np.maximum(1.0 - E * r_in, 1e-6)
+    return w_smooth * (1.0 - r_b) + w_diffuse * r_b
 
 
 def layer_base_situation(mode, outside_ior, top_ior, top_roughness, top_mix, roughness_floor=0.0):
@@ -147,3 +154,35 @@ def lama_seen_fresnel_conductor(cos_o, view_eta, n, k):
     f = lama_fresnel_conductor(cos_o, n, k)
     ft = lama_fresnel_conductor(lama_refracted_cos(cos_o, view_eta), n, k)
     return np.clip(ft / np.maximum(f, 1e-4), 0.0, 1.0)
+
+
+# -- exact ground truth for one case: a smooth absorbing coat over a Lambertian ------
+
+
+def coated_lambert_albedo(cos_o, eta, rho, absorption_color=(1, 1, 1), thickness_over_radius=0.0, n=2048):
+    """Exact directional albedo of a smooth dielectric coat (relative IOR eta) with
+    per-channel absorption over a Lambertian base of albedo rho, all bounces.
+
+    Light enters at the refracted angle, crosses the coat (tau(mu') = c^(d/R/mu')),
+    is scattered cosine-distributed by the base, and each upgoing direction either
+    leaves (1 - F) or is reflected back (F, total internal reflection beyond the
+    critical angle) after crossing the coat again -- a geometric series:
+
+        A = F(mu_o) + (1 - F(mu_o)) tau(mu_o') rho E_out / (1 - rho R_in),
+        E_out = int 2 mu' tau(mu') (1 - F_int(mu')) dmu',  R_in = int 2 mu' tau(mu')^2 F_int(mu') dmu'
+
+    (the thin-layer limit of Weidlich & Wilkie / pbrt's LayeredBxDF, integrated
+    by the midpoint rule instead of a random walk). Shape (..., 3).
+    """
+    cos_o = np.asarray(cos_o, float)
+    c = np.clip(np.asarray(absorption_color, float), 1e-12, 1.0)
+    rho = np.asarray(rho, float) * np.ones(3)
+    mu = (np.arange(n) + 0.5) / n  # cosines inside the coat
+    tau = np.power(c, thickness_over_radius / mu[:, None])  # (n, 3)
+    f_int = lama_fresnel(mu, 1.0 / eta)[:, None]  # from inside: relative IOR 1/eta, TIR -> 1
+    e_out = np.sum(2 * mu[:, None] * tau * (1 - f_int), axis=0) / n
+    r_in = np.sum(2 * mu[:, None] * tau * tau * f_int, axis=0) / n
+    f = lama_fresnel(cos_o, eta)[..., None]
+    mu_t = lama_refracted_cos(cos_o, eta)[..., None]
+    tau_o = np.power(c, thickness_over_radius / mu_t)
+    return f + (1 - f) * tau_o * rho * e_out / (1 - rho * r_in)
