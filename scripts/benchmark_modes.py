@@ -22,6 +22,7 @@ if "--" in sys.argv:  # blender -b -P scripts/benchmark_modes.py -- ARGS
     sys.argv = [sys.argv[0]] + sys.argv[sys.argv.index("--") + 1:]
 
 import bpy
+
 import lama_layers
 from lama_layers import api
 from lama_layers.blender import osl, probe

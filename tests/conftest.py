@@ -21,6 +21,7 @@ def pytest_collection_modifyitems(items):
 @pytest.fixture(scope="session")
 def _addon():
     import bpy
+
     import lama_layers
     from lama_layers.blender import registration
 

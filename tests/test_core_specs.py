@@ -3,6 +3,7 @@
 import json
 
 import pytest
+
 from lama_layers.core import presets, specs
 
 pytestmark = pytest.mark.unit

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from lama_layers.core import presets, reference, specs
 
 from . import tolerances as tol

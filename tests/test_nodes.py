@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from lama_layers.core import nodespec, protocol
 
 BASE_KINDS = [k for k in nodespec.BASE_NODES if k != "shader"]

@@ -1,6 +1,7 @@
 """OSL, honestly: SVM scenes are refused with a message that says what to do."""
 
 import pytest
+
 from lama_layers.core import specs
 
 pytestmark = pytest.mark.bpy
