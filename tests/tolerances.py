@@ -10,4 +10,5 @@ CONDUCTOR_VS_METALLIC = 5e-3  # same closure family; differs only by node path a
 DIFFUSE_VS_LAMBERT = 2e-3   # Oren-Nayar at roughness 0 is Lambert
 WEIGHT_VS_NUMPY = 0.03      # base weight recovered from probes vs numpy (noise of the division, tiny E_base)
 CONVERT_IDENTICAL = 1e-6    # plain groups render the same tree: bit-identical up to float noise
-LAYERED_ALBEDO_EXACT = 0.005  # furnace albedo vs the exact thin-layer integral: measured 0.0012 (Cycles LUT for the top, noise)
+# furnace albedo vs the exact thin-layer integral: measured 0.0012 (Cycles LUT for the top, noise)
+LAYERED_ALBEDO_EXACT = 0.005
