@@ -62,10 +62,15 @@ def parse_args(argv):
     p.add_argument("--no-cache", action="store_true", help="neither read nor write cached truths")
     p.add_argument("--no-committed-cache", action="store_true",
                    help="ignore the committed truths in blend_files/truth_cache")
+    p.add_argument("--prune-cache", action="store_true",
+                   help="after a complete run of every set, delete cached truths in --cache-dir it did not use")
     p.add_argument("--write-stage", action="store_true",
                    help=f"also save the stage to {os.path.relpath(STAGE_BLEND, REPO)}")
     args = p.parse_args(argv)
     args.modes = () if args.truth_only else tuple(m.upper() for m in args.modes)
+    if args.prune_cache and (args.no_cache or args.ci or args.cases_per_set or set(args.sets) != set(cmp.SETS)):
+        p.error("--prune-cache needs a cache and a run of every case of every set (else it would delete "
+                "truths other runs use)")
     quality = "ci" if args.ci else args.quality
     try:
         settings = cmp.settings_for(quality, resolution=args.resolution, samples=args.samples,
@@ -102,6 +107,13 @@ def main(argv):
     print(f"  report: {os.path.join(out, 'report.md')}\n  metrics: {os.path.join(out, 'metrics.json')}")
     for f in result.failures:
         print(f"FAILED {f['set']}/{f['case']} {f['mode']}: {f['error']}")
+    if args.prune_cache:
+        if result.ok:
+            keep = {k for r in result.records for k in r.get("cache_keys", ())}
+            removed = comparison.TruthCache(cache_dir).prune(keep)
+            print(f"pruned {len(removed)} unused cached truth(s) from {cache_dir}")
+        else:
+            print("not pruning the cache: the run had failures")
     return 0 if result.ok else 1
 
 

@@ -152,6 +152,12 @@ def test_10_report_summary_and_findings():
     assert summary["FRESNEL_BLEND"]["rmse"] == 0.1 and summary["ROUGH_COATING"]["seconds"] == 2.0
     found = cmp.findings(recs)
     assert [(f["mode"], f["case"]) for f in found] == [("ROUGH_COATING", "a")]
+    recs.append({"set": "ior", "case": "a", "mode": "AUTO", "rmse_down4": 0.02, "noise_floor_rmse_down4": 0.005,
+                 "resolved_mode": ["FRESNEL_BLEND"]})
+    assert cmp.auto_findings(recs) == []  # Auto picked the best mode
+    recs[-1]["rmse_down4"] = 0.04
+    (auto,) = cmp.auto_findings(recs)
+    assert auto["best_mode"] == "FRESNEL_BLEND" and auto["error"] == 0.04
     md = cmp.report_markdown(recs, [], cmp.settings_for("ci").to_dict(), {"ior": "ior/ior_sheet.png"}, 60.0, "5.0.1")
     assert "| ROUGH COATING |" in md and "ior/ior_sheet.png" in md and "Findings" in md
 
@@ -205,6 +211,29 @@ def test_14_script_argv_for_blender_and_python():
     assert settings.per_set == 1
     _, truth_only = mod.parse_args(["--truth-only"])
     assert truth_only.modes == () and truth_only.quality == "preview"
+    with pytest.raises(SystemExit):  # pruning after a partial run would delete truths other runs use
+        mod.parse_args(["--prune-cache", "--sets", "ior"])
+
+
+@pytest.mark.bpy
+def test_15_truth_cache_lookup_store_prune(blender, tmp_path):
+    from lama_layers.blender.comparison import TruthCache
+
+    committed, local = tmp_path / "committed", tmp_path / "local"
+    committed.mkdir()
+    (committed / "k1.exr").write_bytes(b"x")
+    (committed / "k1.json").write_text('{"seconds": 2.0}')
+    (committed / "k3.exr").write_bytes(b"partial")  # no .json: an interrupted store, not an entry
+    cache = TruthCache(str(local), [str(committed)])
+    assert cache.lookup("k1")[1] == {"seconds": 2.0}
+    assert cache.lookup("k3") is None
+    src = tmp_path / "render.exr"
+    src.write_bytes(b"y")
+    cache.store("k2", str(src), {"seconds": 1.0})
+    assert cache.lookup("k2")[0] == str(local / "k2.exr")
+    cache.store("k4", str(src), {"seconds": 1.0})
+    assert cache.prune({"k2"}) == ["k4"]
+    assert sorted(os.listdir(local)) == ["k2.exr", "k2.json"] and (committed / "k1.exr").exists()
 
 
 # -- render: a CI-sized run of the script ------------------------------------------
@@ -251,7 +280,7 @@ def test_20_ci_run_succeeds_and_writes_every_output(ci_run):
 
 
 @pytest.mark.render
-def test_21_images_parse_nan_free_and_metrics_use_a_different_truth(ci_run):
+def test_21_images_parse_nan_free_and_metrics_use_a_different_truth(blender, ci_run):
     """The error is computed against the truth file, and that truth is not the mode's own image."""
     from lama_layers.blender import render
 
@@ -294,11 +323,8 @@ def test_22_second_run_reuses_cached_truths(ci_run, tmp_path):
 
 
 @pytest.mark.render
-def test_23_failed_case_is_reported_and_run_continues(tmp_path, monkeypatch):
-    """A mode that raises is listed in failures; the others are still rendered; the script exits 1."""
-    import lama_layers
-
-    lama_layers.register()
+def test_23_failed_case_is_reported_and_run_continues(blender, tmp_path, monkeypatch):
+    """A mode that raises is listed in failures; the others are still rendered; the result is not ok."""
     from lama_layers.blender import comparison as bc
 
     def broken(stage, case, mode):

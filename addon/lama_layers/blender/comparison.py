@@ -37,12 +37,12 @@ The ground truth
 """
 
 import json
+import math
 import os
 import shutil
 import time
 import traceback
 
-import bmesh
 import bpy
 import numpy as np
 
@@ -80,6 +80,7 @@ OBJECT_NAME = "Lama Object"
 TRUTH_BASE_NAME = "Truth Base"
 TRUTH_SHELL_NAME = "Truth Shell {}"
 MAX_SHELLS = 2
+STAGE_SAVE_BOUNCES = 32  # enough for the truth shells, should an artist unhide them
 SHEET_TILE = 128  # contact-sheet tiles of smaller renders are enlarged (nearest) to about this size
 
 
@@ -151,6 +152,8 @@ def _tmpdir():
 
 
 def _unit_sphere_mesh():
+    import bmesh  # here, not at the top: the bpy wheel makes bmesh importable only once bpy is
+
     sp = STAGE["sphere"]
     mesh = bpy.data.meshes.new("Lama Sphere")
     bm = bmesh.new()
@@ -259,6 +262,8 @@ def save_stage(stage, path):
     stage.obj.material_slots[0].material = mat
     for o in [stage.base, *stage.shells]:
         o.hide_viewport = True
+    # Saved with settings for a look in the viewport or an F12 render, not the run's tiny ones.
+    render.configure_cycles(stage.scene, samples=128, resolution=(512, 512), bounces=STAGE_SAVE_BOUNCES)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(path), copy=True, compress=True)
     for o in [stage.base, *stage.shells]:
@@ -435,6 +440,10 @@ def scene_fingerprint(scene):
     So a change to ``render.configure_cycles`` or to the stage builder invalidates
     cached truths even if nobody bumps STAGE_VERSION.
     """
+    # matrix_world is only current after a depsgraph update (a render does one): without
+    # this, the first key of a run (before any render) would differ from the same key later.
+    for layer in scene.view_layers:
+        layer.update()
     objs = {}
     for o in scene.objects:
         if o.hide_render:
@@ -512,6 +521,20 @@ class TruthCache:
         return dst
 
 
+    def prune(self, keep):
+        """Delete entries of ``write_dir`` whose key is not in ``keep``; return the removed keys."""
+        removed = []
+        if not self.write_dir or not os.path.isdir(self.write_dir):
+            return removed
+        for name in sorted(os.listdir(self.write_dir)):
+            key, ext = os.path.splitext(name)
+            if ext in (".exr", ".json") and key not in keep:
+                os.remove(os.path.join(self.write_dir, name))
+                if ext == ".json":
+                    removed.append(key)
+        return removed
+
+
 # -- rendering -----------------------------------------------------------------------
 
 
@@ -529,17 +552,25 @@ def render_to(stage, path, samples, seed, bounces, resolution):
     return px, seconds
 
 
+def truth_keys(stage, case, settings):
+    """Set up the case's truth and return [(seed, cache key, description)] per truth seed."""
+    setup_truth(stage, case)
+    out = []
+    for seed in settings.truth_seeds:
+        configure(stage, settings.truth_samples, seed, settings.truth_bounces, settings.resolution)
+        desc = truth_description(stage, case, settings, seed)
+        out.append((seed, cmp.truth_key(desc), desc))
+    return out
+
+
 def render_truth(stage, case, settings, cache, log, done=None):
     """The two truth seeds (from the cache or rendered): ([px_a, px_b], [meta_a, meta_b]).
 
     ``done(i, meta)`` is called after each seed (progress reporting).
     """
-    setup_truth(stage, case)
     images, metas = [], []
-    for i, seed in enumerate(settings.truth_seeds):
+    for i, (seed, key, desc) in enumerate(truth_keys(stage, case, settings)):
         configure(stage, settings.truth_samples, seed, settings.truth_bounces, settings.resolution)
-        desc = truth_description(stage, case, settings, seed)
-        key = cmp.truth_key(desc)
         hit = cache.lookup(key)
         if hit is not None:
             exr, meta = hit
@@ -611,8 +642,16 @@ def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_
     case_list = cmp.all_cases(settings.sets, settings.per_set)
     px = settings.resolution ** 2
     jobs = []
-    for _ in case_list:
-        jobs += [("truth", settings.truth_samples * px)] * len(settings.truth_seeds)
+    for case in case_list:
+        # Cached truths cost nothing: look their keys up first (cheap: materials only, no render),
+        # so the remaining-time estimate is right from the start.
+        try:
+            cached = [cache.lookup(key) is not None for _, key, _ in truth_keys(stage, case, settings)]
+        except Exception:  # noqa: BLE001 - only the estimate depends on it; the real pass reports the error
+            cached = [False] * len(settings.truth_seeds)
+        finally:
+            clear_materials(stage)
+        jobs += [("truth", 0 if hit else settings.truth_samples * px) for hit in cached]
         jobs += [("mode", settings.samples * px)] * len(settings.modes)
     progress = cmp.Progress(jobs, log)
     result = RunResult()
@@ -703,7 +742,16 @@ def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_
         fh.write(cmp.report_markdown(result.records, result.failures, settings.to_dict(),
                                      {k: os.path.relpath(v, out_dir) for k, v in result.sheets.items()},
                                      result.seconds, bpy.app.version_string))
+    _remove_tmpdir()
     return result
+
+
+def _remove_tmpdir():
+    """Drop this run's scratch renders (masks, 1-sample timings, truths before they are cached)."""
+    global _TMP
+    if _TMP is not None:
+        shutil.rmtree(_TMP, ignore_errors=True)
+        _TMP = None
 
 
 def _record(case, mode, settings):
@@ -743,8 +791,19 @@ def write_metrics(out_dir, result, settings):
     }
     path = os.path.join(out_dir, "metrics.json")
     with open(path, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh, indent=1, default=list, allow_nan=False)
+        json.dump(_finite(doc), fh, indent=1, default=list, allow_nan=False)
     return path
+
+
+def _finite(obj):
+    """``obj`` with NaN/Inf floats as None: JSON has no NaN, and other tools read this file."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
 
 
 def write_set_sheets(out_dir, set_name, case_list, settings, records):

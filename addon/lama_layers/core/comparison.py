@@ -482,9 +482,9 @@ class Progress:
     Each job is estimated as OVERHEAD + rate x samples x pixels, with one
     rate for truth renders and one for BSDF renders, each the measured mean
     so far (a prior until the first of its kind finishes). Cached truths
-    cost nothing. Measured here (2 shared cores, OSL): a render call costs
-    1.4-2.2 s before its first sample (sync, OSL compile), a 64^2 truth
-    sample about 0.035 s.
+    are jobs of zero work and cost nothing. Measured here (2 shared cores,
+    OSL): a render call costs 1-2 s before its first sample (sync, OSL
+    compile), a 64^2 truth sample 0.013-0.035 s.
     """
 
     OVERHEAD = 1.5
@@ -507,7 +507,8 @@ class Progress:
             self.spent[kind][0] += max(0.0, seconds - self.OVERHEAD)
             self.spent[kind][1] += work
         self.done += 1
-        left = sum(self.OVERHEAD + self.rate(k) * w for k, w in self.jobs[index + 1:])
+        # A job of no work is a cached truth: no render call, no overhead.
+        left = sum(self.OVERHEAD + self.rate(k) * w for k, w in self.jobs[index + 1:] if w > 0)
         elapsed = time.perf_counter() - self.start
         self.log(f"[{self.done}/{len(self.jobs)}] {label}: {seconds:.1f} s   elapsed {hms(elapsed)}"
                  f"   remaining ~{hms(left)}")
@@ -564,6 +565,27 @@ def findings(records, metric=PRIMARY_METRIC):
     return out
 
 
+def auto_findings(records, metric=PRIMARY_METRIC):
+    """Cases where Auto's choice is less accurate than the best explicit mode by more than the truth noise."""
+    by_case = {}
+    for r in records:
+        if r.get("mode") in LAYER_MODES and r.get(metric) is not None:
+            by_case.setdefault((r["set"], r["case"]), {})[r["mode"]] = r
+    out = []
+    for (set_name, case), modes in by_case.items():
+        auto = modes.get("AUTO")
+        explicit = {m: r for m, r in modes.items() if m != "AUTO"}
+        if auto is None or not explicit:
+            continue
+        best = min(explicit, key=lambda m: explicit[m][metric])
+        floor = auto.get("noise_floor_" + metric) or 0.0
+        if auto[metric] - explicit[best][metric] > floor:
+            out.append({"set": set_name, "case": case, "resolved": auto.get("resolved_mode"), "metric": metric,
+                        "error": auto[metric], "best_mode": best, "best_error": explicit[best][metric],
+                        "noise_floor": floor})
+    return out
+
+
 def _mean(values):
     vs = [v for v in values if isinstance(v, (int, float)) and math.isfinite(v)]
     return sum(vs) / len(vs) if vs else None
@@ -608,7 +630,7 @@ def report_markdown(records, failures, settings, sheets, total_seconds, blender_
         lines.append(
             f"| {MODE_LABELS[mode]} | {row['cases']} | {_fmt(row['rmse'])} "
             f"| {_fmt(row['rmse_down4'])} ({_fmt(row['noise_floor_rmse_down4'])}) "
-            f"| {_fmt(row['region_mean_rel_error'], 3)} ({_fmt(row['noise_floor_region_mean_rel_error'], 3)}) "
+            f"| {_fmt(row['region_mean_rel_error'], 4)} ({_fmt(row['noise_floor_region_mean_rel_error'], 4)}) "
             f"| {_fmt(row['mean_rel_error'], 3)} | {_fmt(row['flip'], 3)} ({_fmt(row['noise_floor_flip'], 3)}) "
             f"| {_fmt(row['seconds'], 2)} | {_ms(row['seconds_per_sample'])} | {_fmt(row['samples'], 0)} |")
     if GROUND_TRUTH in summary:
@@ -648,6 +670,17 @@ def report_markdown(records, failures, settings, sheets, total_seconds, blender_
         for f in found:
             lines.append(f"- `{f['set']}/{f['case']}` {MODE_LABELS[f['mode']]}: {f['error']:.4f} vs Fresnel Blend "
                          f"{f['fresnel_blend_error']:.4f} (floor {f['noise_floor']:.4f})")
+    else:
+        lines.append("None in this run.")
+    lines.append("")
+    auto = auto_findings(records)
+    lines.append("## Findings: Auto's choice is not the most accurate mode")
+    lines.append("")
+    if auto:
+        for f in auto:
+            resolved = " > ".join(MODE_LABELS.get(m, m) for m in (f["resolved"] or []))
+            lines.append(f"- `{f['set']}/{f['case']}` Auto ({resolved}): {f['error']:.4f} vs "
+                         f"{MODE_LABELS[f['best_mode']]} {f['best_error']:.4f} (floor {f['noise_floor']:.4f})")
     else:
         lines.append("None in this run.")
     lines.append("")
