@@ -400,7 +400,12 @@ def _build_layer(tree, mode):
     g.link(ev_top.outputs["bsdf"], cout.inputs["bsdf"])
 
     # What this layer tells the layer above (see protocol.FIELDS): seen from
-    # below, its interior is its base's; seen from above, its surface is its top's.
+    # below, its interior is its base's; seen from above, its surface is its
+    # top's, and the light it sends back is as rough as its roughest level (a
+    # diffuse at the bottom makes it diffuse light: the layer above must trap
+    # it by total internal reflection as it would a bare diffuse).
+    rough = g.math("MAXIMUM", g.math("MAXIMUM", top.outputs["roughness"], base.outputs["roughness"], 1100, -800),
+                   base.outputs["is_diffuse"], 1250, -800, label="roughness")
     albedo = g.node("ShaderNodeMix", 1300, -600, data_type="RGBA", blend_type="SCREEN", label="albedo")
     g.link(mix, albedo.inputs["Factor"])
     g.link(base.outputs["albedo"], albedo.inputs["A"])
@@ -409,7 +414,7 @@ def _build_layer(tree, mode):
         "build": cout.outputs[0],
         "version": float(protocol.VERSION),
         "ior": base.outputs["ior"],
-        "roughness": top.outputs["roughness"],
+        "roughness": rough,
         "absorption_color": base.outputs["absorption_color"],
         "absorption_radius": base.outputs["absorption_radius"],
         "albedo": albedo.outputs["Result"],

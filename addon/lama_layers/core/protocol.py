@@ -59,7 +59,9 @@ FIELDS = (
     Field("version", "FLOAT", float(VERSION), "Protocol version that produced the bundle."),
     Field("ior", "FLOAT", 1.0,
           "IOR of the material's interior as seen by what lies beneath it (1 = no interface)."),
-    Field("roughness", "FLOAT", 0.0, "Lama roughness of the outer surface (alpha = roughness^2)."),
+    Field("roughness", "FLOAT", 0.0,
+          "Lama roughness (alpha = roughness^2) of the light the material sends back: its surface's; "
+          "for a layer the roughest of its levels, 1 over a diffuse."),
     Field("absorption_color", "RGBA", (1.0, 1.0, 1.0, 1.0),
           "Transmittance reached after absorption_radius of travel through the interior."),
     Field("absorption_radius", "FLOAT", 1.0, "Distance (world units) at which absorption_color is reached."),
