@@ -327,6 +327,24 @@ def _absorption_volume(g, gin, ior, gout, x, y):
 # -- the layer -------------------------------------------------------------------
 
 
+def _refraction_roughness(g, top_roughness, top_ior, outside_ior, x, y):
+    """Roughness a rough top of relative IOR eta gives the base it covers, seen from outside.
+
+    A facet tilted by t deviates a ray crossing it by about (eta - 1) t seen
+    from outside (small angles); the ray crosses twice with independent
+    facets, so the base's reflection spreads by (eta - 1) sqrt(2) t, where a
+    facet reflecting it would spread it by 2 t: the base behaves as if its
+    facet slopes were (eta - 1) / sqrt(2) of the top's. alpha scales with
+    slope and roughness = sqrt(alpha), hence r_top * sqrt((eta - 1) / sqrt 2),
+    capped at Lama's clamp (the top's own roughness) and 0 at eta = 1, where
+    a rough top is no interface at all (OpenPBR issue #239).
+    """
+    eta = g.math("DIVIDE", top_ior, g.math("MAXIMUM", outside_ior, 1e-4, x, y), x + 150, y)
+    k = g.math("SQRT", g.math("MAXIMUM", g.math("MULTIPLY", g.math("SUBTRACT", eta, 1.0, x + 300, y),
+                                                  0.7071067811865476, x + 450, y), 0.0, x + 600, y), None, x + 750, y)
+    return g.math("MULTIPLY", top_roughness, g.math("MINIMUM", k, 1.0, x + 900, y), x + 1050, y)
+
+
 def _build_layer(tree, mode):
     if mode not in ("FRESNEL_BLEND", "ROUGH_COATING", "SMOOTH_COATING"):
         raise ValueError(f"layer trees are built for a resolved mode, not {mode!r}")
@@ -350,10 +368,11 @@ def _build_layer(tree, mode):
                               g.math("MULTIPLY", g.math("SUBTRACT", top.outputs["ior"], s["outside_ior"], -700, 500),
                                      mix, -550, 500), -400, 500, label="base outside IOR")
     if mode == "ROUGH_COATING":
-        # Scattering by a rough top: the base is at least as rough as the top.
-        base_floor = g.math("MAXIMUM", s["roughness_floor"],
-                            g.math("MULTIPLY", top.outputs["roughness"], mix, -550, 350), -400, 350,
-                            label="base roughness floor")
+        # Scattering by a rough top: the base is clamped up to the roughness the
+        # top's two refractions give it (see _refraction_roughness), at most the top's own.
+        floor = g.math("MULTIPLY", _refraction_roughness(g, top.outputs["roughness"], top.outputs["ior"],
+                                                         s["outside_ior"], -900, 450), mix, -550, 350)
+        base_floor = g.math("MAXIMUM", s["roughness_floor"], floor, -400, 350, label="base roughness floor")
     base_view_eta, base_above_normal = s["view_eta"], s["above_normal"]
     if mode != "FRESNEL_BLEND":
         # Refraction through the top (treated as smooth): the base is seen through
