@@ -219,7 +219,7 @@ def contact_sheet(title, row_labels, col_labels, tiles, captions=None, tile_size
     img[:] = BACKGROUND
     draw_text(img, title, pad, pad, INK, scale)
     for c, label in enumerate(col_labels):
-        x = label_w + c * col_w + (tw - text_width(label, scale)) // 2
+        x = label_w + c * col_w + max(0, (tw - text_width(label, scale)) // 2)  # wide labels start at the tile
         draw_text(img, label, x, pad + line, INK, scale)
     for r, label in enumerate(row_labels):
         y = head + r * (th + cap_h + pad)
