@@ -20,6 +20,15 @@ import sys
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(REPO, "addon"))
+try:
+    import flip_evaluator  # noqa: F401 - FLIP metric; in the venv, not in Blender's own Python
+except ImportError:
+    # Under `blender -b`, borrow it from the venv `make render` sets up (appended:
+    # Blender's own numpy keeps priority).
+    _venv = os.path.join(REPO, ".venv", "lib", f"python{sys.version_info.major}.{sys.version_info.minor}",
+                         "site-packages")
+    if os.path.isdir(_venv):
+        sys.path.append(_venv)
 
 COMMITTED_CACHE = os.path.join(REPO, "blend_files", "truth_cache")
 DEFAULT_CACHE = os.path.join(REPO, "build", "truth_cache")
