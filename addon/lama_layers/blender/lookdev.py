@@ -922,14 +922,7 @@ def pick_frames(frames, count):
 
 def read_png(path):
     """Display-encoded RGBA float pixels of an 8-bit image, top row first (bpy returns byte images raw)."""
-    img = bpy.data.images.load(path, check_existing=False)
-    try:
-        w, h = img.size
-        px = np.empty(w * h * 4, dtype=np.float32)
-        img.pixels.foreach_get(px)
-    finally:
-        bpy.data.images.remove(img)
-    return px.reshape(h, w, 4)[::-1].copy()
+    return render.read_exr(path)
 
 
 def write_contact_sheet(path, title, rows, columns=4, thumb=320):

@@ -84,7 +84,19 @@ def _fresnel_update(self, context):
     _set_input(self, "Fresnel Mode", int(self.fresnel_mode))
 
 
-class ShaderNodeLamaConductor(LamaNodeMixin, bpy.types.ShaderNodeCustomGroup):
+class FresnelModeMixin(LamaNodeMixin):
+    """The Fresnel Mode is a dropdown on the node, written into a hidden int input
+    (so a plain group converted from the node keeps it)."""
+
+    def init(self, context):
+        super().init(context)
+        self.inputs["Fresnel Mode"].hide = True
+
+    def draw_lama(self, context, layout):
+        layout.prop(self, "fresnel_mode", text="")
+
+
+class ShaderNodeLamaConductor(FresnelModeMixin, bpy.types.ShaderNodeCustomGroup):
     """Lama Conductor: metal with complex Fresnel, presets of measured n, k"""
 
     bl_idname = "ShaderNodeLamaConductor"
@@ -100,17 +112,13 @@ class ShaderNodeLamaConductor(LamaNodeMixin, bpy.types.ShaderNodeCustomGroup):
     fresnel_mode: bpy.props.EnumProperty(name="Fresnel Mode", items=CONDUCTOR_FRESNEL, default="0",
                                          update=_fresnel_update)
 
-    def init(self, context):
-        super().init(context)
-        self.inputs["Fresnel Mode"].hide = True
-
     def draw_lama(self, context, layout):
-        layout.prop(self, "fresnel_mode", text="")
+        super().draw_lama(context, layout)
         if self.fresnel_mode == "0":
             layout.prop(self, "preset")
 
 
-class ShaderNodeLamaDielectric(LamaNodeMixin, bpy.types.ShaderNodeCustomGroup):
+class ShaderNodeLamaDielectric(FresnelModeMixin, bpy.types.ShaderNodeCustomGroup):
     """Lama Dielectric: glass standalone; as a top, its reflection and its interior absorption"""
 
     bl_idname = "ShaderNodeLamaDielectric"
@@ -119,13 +127,6 @@ class ShaderNodeLamaDielectric(LamaNodeMixin, bpy.types.ShaderNodeCustomGroup):
 
     fresnel_mode: bpy.props.EnumProperty(name="Fresnel Mode", items=DIELECTRIC_FRESNEL, default="1",
                                          update=_fresnel_update)
-
-    def init(self, context):
-        super().init(context)
-        self.inputs["Fresnel Mode"].hide = True
-
-    def draw_lama(self, context, layout):
-        layout.prop(self, "fresnel_mode", text="")
 
 
 class ShaderNodeLamaShader(LamaNodeMixin, bpy.types.ShaderNodeCustomGroup):

@@ -117,7 +117,8 @@ def render_exr(scene, path):
 
 
 def read_exr(path):
-    """Linear float RGBA pixels of an EXR, top row first (HxWx4 float32)."""
+    """Float RGBA pixels of an image file, top row first (HxWx4 float32): linear for an EXR,
+    the stored (display-encoded) values for an 8-bit PNG."""
     img = bpy.data.images.load(path, check_existing=False)
     try:
         w, h = img.size
