@@ -102,9 +102,10 @@ def _highlight_area(px):
 def test_05_rough_top_widens_the_highlight_only_in_rough_coating(furnace):
     """Smooth gold (0.2): a rough top (0.5) against a smooth one (0.02) of the same IOR.
 
-    Only Rough Coating's roughness clamp widens the gold's highlight; every
-    coating mode also widens it by the refraction (alpha * eta), whatever the
-    top's roughness, and Fresnel Blend not at all.
+    Only Rough Coating's roughness clamp widens the gold's highlight (to the
+    roughness the top's refractions give it: 0.5 * sqrt(0.5 / sqrt 2) = 0.30
+    at IOR 1.5); every coating mode also widens it by the refraction
+    (alpha * eta), whatever the top's roughness, and Fresnel Blend not at all.
     """
     gold = specs.Conductor(preset="gold", roughness=0.2)
 
@@ -114,8 +115,8 @@ def test_05_rough_top_widens_the_highlight_only_in_rough_coating(furnace):
         return _highlight_area(furnace(layer, kind="highlight", samples=32, resolution=64))
 
     bare = _highlight_area(furnace(gold, kind="highlight", samples=32, resolution=64))
-    # measured (64 px, 32 spp): bare 8.3, Smooth 13.6 with either top, Rough 176 with the rough top
-    assert area("ROUGH_COATING", 0.5) > 5 * area("ROUGH_COATING", 0.02)
+    # measured (64 px, 32 spp): bare 8.3, Smooth 13.6 with either top, Rough 24.6 with the rough top
+    assert area("ROUGH_COATING", 0.5) > 1.5 * area("ROUGH_COATING", 0.02)
     assert area("SMOOTH_COATING", 0.5) == pytest.approx(area("SMOOTH_COATING", 0.02), rel=0.1)
     assert area("SMOOTH_COATING", 0.02) > 1.2 * bare  # refraction widens the lobe by eta
     assert area("FRESNEL_BLEND", 0.5) == pytest.approx(bare, rel=0.1)
@@ -230,3 +231,13 @@ def test_11_smooth_coat_over_diffuse_against_the_exact_layered_albedo(furnace, d
     assert err["SMOOTH_COATING"] < tol.LAYERED_ALBEDO_EXACT
     assert err["ROUGH_COATING"] < tol.LAYERED_ALBEDO_EXACT  # the top is smooth: the clamp changes nothing
     assert err["FRESNEL_BLEND"] > 10 * err["SMOOTH_COATING"]
+
+
+def test_12_rough_top_of_ior_one_does_not_roughen_the_base(furnace):
+    """A rough top with no interface (IOR 1) scatters nothing: Rough Coating = Smooth Coating = the base
+    (OpenPBR issue #239: roughening must vanish at IOR 1)."""
+    gold = specs.Conductor(preset="gold", roughness=0.2)
+    top = specs.Dielectric(ior=1.0, roughness=0.8)
+    rough = furnace(specs.Layer(top=top, base=gold, mode="ROUGH_COATING"), kind="highlight", samples=32)
+    bare = furnace(gold, kind="highlight", samples=32)
+    assert _highlight_area(rough) == pytest.approx(_highlight_area(bare), rel=0.05)
