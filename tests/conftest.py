@@ -52,3 +52,4 @@ def scene(blender):
 def tmp_exr(tmp_path):
     counter = iter(range(10_000))
     return lambda name="r": str(tmp_path / f"{name}_{next(counter)}.exr")
+

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from . import tolerances as tol
+from .helpers import import_script
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -32,11 +33,7 @@ print("SMOKE OK")
 
 @pytest.mark.render
 def test_01_zip_builds_and_works_in_a_clean_process(tmp_path):
-    sys.path.insert(0, os.path.join(ROOT, "scripts"))
-    try:
-        import build_extension
-    finally:
-        sys.path.pop(0)
+    build_extension = import_script("build_extension")
     zpath = build_extension.build(str(tmp_path / "dist"))
     with zipfile.ZipFile(zpath) as zf:
         names = zf.namelist()

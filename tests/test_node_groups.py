@@ -1,20 +1,17 @@
 """The shipped node-group library is generated from the current builders."""
 
 import os
-import sys
 
 import pytest
+
+from .helpers import import_script
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @pytest.mark.bpy
 def test_01_library_is_up_to_date(blender):
-    sys.path.insert(0, os.path.join(ROOT, "scripts"))
-    try:
-        import build_node_groups
-    finally:
-        sys.path.pop(0)
+    build_node_groups = import_script("build_node_groups")
     from lama_layers.blender import trees
 
     with blender.data.libraries.load(build_node_groups.OUT) as (src, dst):
