@@ -51,3 +51,18 @@ def test_02_other_engines_are_refused(scene):
 
     scene.render.engine = "BLENDER_EEVEE"
     assert "Cycles" in render.osl_problem(scene)
+
+
+def test_03_unconnected_layer_says_what_to_connect(blender):
+    from lama_layers.blender import nodes
+
+    mat = blender.data.materials.new("m")
+    layer = mat.node_tree.nodes.new("ShaderNodeLamaLayer")
+    layout = _Layout()
+    nodes.LamaNodeMixin.draw_buttons(layer, blender.context, layout)
+    assert any("Top and Base" in t for t in layout.labels)
+    base = mat.node_tree.nodes.new("ShaderNodeLamaDiffuse")
+    mat.node_tree.links.new(base.outputs["Lama"], layer.inputs["Base"])
+    layout = _Layout()
+    nodes.LamaNodeMixin.draw_buttons(layer, blender.context, layout)
+    assert any(t.endswith("to Top") for t in layout.labels)

@@ -210,6 +210,9 @@ class ShaderNodeLamaLayer(LamaNodeMixin, bpy.types.ShaderNodeCustomGroup):
 
     def draw_lama(self, context, layout):
         layout.prop(self, "mode", text="")
+        missing = [name for name in ("Top", "Base") if not self.inputs[name].is_linked]
+        if missing:
+            layout.label(text=f"Connect a Lama output to {' and '.join(missing)}", icon="INFO")
         if self.mode == "AUTO":
             label = dict((m, lbl) for m, lbl, _ in nodespec.MODES)[self.resolved_mode()]
             layout.label(text=f"Auto: {label}")
