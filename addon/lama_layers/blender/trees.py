@@ -18,7 +18,7 @@ import bpy
 from ..core import nodespec, oslsource, protocol
 from . import osl
 
-TREE_VERSION = 1  # bump when a builder changes the trees it makes
+TREE_VERSION = 2  # bump when a builder changes the trees it makes (2: layer roughness, refraction floor)
 
 _SOCKET_TYPES = {
     "color": "NodeSocketColor", "COLOR": "NodeSocketColor",
