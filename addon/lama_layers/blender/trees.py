@@ -362,19 +362,12 @@ def _build_layer(tree, mode):
 
     # The base's situation. Fresnel Blend evaluates it as if the top were absent.
     base_outside, base_floor = s["outside_ior"], s["roughness_floor"]
+    base_view_eta, base_above_normal = s["view_eta"], s["above_normal"]
     if mode != "FRESNEL_BLEND":
         # Relative IOR: the medium above the base is the top (OpenPBR's lerp by coverage).
         base_outside = g.math("ADD", s["outside_ior"],
                               g.math("MULTIPLY", g.math("SUBTRACT", top.outputs["ior"], s["outside_ior"], -700, 500),
                                      mix, -550, 500), -400, 500, label="base outside IOR")
-    if mode == "ROUGH_COATING":
-        # Scattering by a rough top: the base is clamped up to the roughness the
-        # top's two refractions give it (see _refraction_roughness), at most the top's own.
-        floor = g.math("MULTIPLY", _refraction_roughness(g, top.outputs["roughness"], top.outputs["ior"],
-                                                         s["outside_ior"], -900, 450), mix, -550, 350)
-        base_floor = g.math("MAXIMUM", s["roughness_floor"], floor, -400, 350, label="base roughness floor")
-    base_view_eta, base_above_normal = s["view_eta"], s["above_normal"]
-    if mode != "FRESNEL_BLEND":
         # Refraction through the top (treated as smooth): the base is seen through
         # eta = top IOR / outside IOR, blended toward 1 by coverage, compounded
         # with the interfaces above; a bumpy top's normal distorts it.
@@ -383,6 +376,12 @@ def _build_layer(tree, mode):
                          -250, 200)
         base_view_eta = g.math("MULTIPLY", s["view_eta"], eta_mix, -100, 200, label="base view eta")
         base_above_normal = top.outputs["normal"]
+    if mode == "ROUGH_COATING":
+        # Scattering by a rough top: the base is clamped up to the roughness the
+        # top's two refractions give it (see _refraction_roughness), at most the top's own.
+        floor = g.math("MULTIPLY", _refraction_roughness(g, top.outputs["roughness"], top.outputs["ior"],
+                                                         s["outside_ior"], -900, 450), mix, -550, 350)
+        base_floor = g.math("MAXIMUM", s["roughness_floor"], floor, -400, 350, label="base roughness floor")
     ev_base = _evaluate(g, base.outputs["build"], -100, -300, label="base under the top")
     g.link(base_outside, ev_base.inputs["outside_ior"])
     g.link(base_floor, ev_base.inputs["roughness_floor"])
