@@ -545,14 +545,19 @@ def summarize(records):
     return out
 
 
-def findings(records, metric=PRIMARY_METRIC):
-    """Cases where a coating mode (or Auto) is less accurate than Fresnel Blend by more than the truth noise."""
+def _records_by_case(records, modes, metric):
+    """{(set, case): {mode: record}} of the records of ``modes`` that have ``metric``."""
     by_case = {}
     for r in records:
-        if r.get("mode") in ALL_MODES and r.get(metric) is not None:
+        if r.get("mode") in modes and r.get(metric) is not None:
             by_case.setdefault((r["set"], r["case"]), {})[r["mode"]] = r
+    return by_case
+
+
+def findings(records, metric=PRIMARY_METRIC):
+    """Cases where a coating mode (or Auto) is less accurate than Fresnel Blend by more than the truth noise."""
     out = []
-    for (set_name, case), modes in by_case.items():
+    for (set_name, case), modes in _records_by_case(records, ALL_MODES, metric).items():
         fb = modes.get("FRESNEL_BLEND")
         if fb is None:
             continue
@@ -567,12 +572,8 @@ def findings(records, metric=PRIMARY_METRIC):
 
 def auto_findings(records, metric=PRIMARY_METRIC):
     """Cases where Auto's choice is less accurate than the best explicit mode by more than the truth noise."""
-    by_case = {}
-    for r in records:
-        if r.get("mode") in LAYER_MODES and r.get(metric) is not None:
-            by_case.setdefault((r["set"], r["case"]), {})[r["mode"]] = r
     out = []
-    for (set_name, case), modes in by_case.items():
+    for (set_name, case), modes in _records_by_case(records, LAYER_MODES, metric).items():
         auto = modes.get("AUTO")
         explicit = {m: r for m, r in modes.items() if m != "AUTO"}
         if auto is None or not explicit:
