@@ -14,6 +14,8 @@ import time
 import bpy
 import numpy as np
 
+from ..core.metrics import linear_to_srgb
+
 
 class OSLUnavailable(RuntimeError):
     """The scene cannot render Lama nodes (OSL off, or a device without OSL)."""
@@ -144,7 +146,3 @@ def write_png(pixels, path):
     finally:
         bpy.data.images.remove(img)
 
-
-def linear_to_srgb(x):
-    x = np.asarray(x, dtype=np.float32)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(np.maximum(x, 0.0031308), 1 / 2.4) - 0.055)

@@ -6,7 +6,6 @@ shader reads directly (they travel in the bundle). Each entry is
 ``(lama_name, label, socket type, default, min, max, help)``.
 """
 
-from . import protocol
 
 BASE_NODES = {
     # node kind: (OSL shader, bl_idname, label, is_diffuse)
@@ -51,5 +50,4 @@ MODES = (
     ("SMOOTH_COATING", "Smooth Coating", "Rough Coating without the roughness clamp"),
 )
 
-OUTPUTS = protocol.OUTPUTS
 DIELECTRIC_VOLUME_OUTPUT = "Volume"

@@ -83,9 +83,3 @@ def bundle_fields():
     """All bundle items in the order they are combined: build first."""
     return (BUILD_FIELD, *FIELDS)
 
-
-def field(name):
-    for f in (*bundle_fields(), *BUILD_INPUTS, *BUILD_OUTPUTS):
-        if f.name == name:
-            return f
-    raise KeyError(name)
