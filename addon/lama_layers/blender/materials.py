@@ -1,50 +1,58 @@
-"""Specs -> Blender materials wired from Lama nodes (the bpy half of the API)."""
+"""Specs -> Blender materials wired from Lama node groups (the bpy half of the API)."""
 
 import bpy
 
+from ..core import nodedefs as nd
 from ..core import protocol, specs
-from . import trees
+from . import groups
 
-# spec field -> socket label, per node kind
-_SOCKETS = {
-    specs.Diffuse: {"color": "Color", "roughness": "Roughness"},
-    specs.Conductor: {"tint": "Tint", "ior": "IOR", "extinction": "Extinction", "reflectivity": "Reflectivity",
-                      "edge_color": "Edge Color", "roughness": "Roughness"},
-    specs.Dielectric: {"reflection_tint": "Reflection Tint", "transmission_tint": "Transmission Tint", "ior": "IOR",
-                       "reflectivity": "Reflectivity", "roughness": "Roughness",
-                       "absorption_color": "Absorption Color", "absorption_radius": "Absorption Radius"},
-    specs.Layer: {"top_mix": "Top Mix", "top_thickness": "Top Thickness"},
-}
-_IDNAMES = {specs.Diffuse: "ShaderNodeLamaDiffuse", specs.Conductor: "ShaderNodeLamaConductor",
-            specs.Dielectric: "ShaderNodeLamaDielectric", specs.Layer: "ShaderNodeLamaLayer"}
+LAYER_COPY = "{} (depth {})"
 
 
-def _value(sock, v):
-    if isinstance(v, tuple) and len(getattr(sock, "default_value", ())) == 4:
-        return (*v, 1.0)
-    return v
+def set_input(node, inp, value):
+    """Set group-node input ``inp`` (a nodedef Input) to a spec value."""
+    sock = node.inputs[inp.label]
+    if inp.type == nd.MENU:
+        sock.default_value = inp.item(value).label
+    else:
+        groups.set_default(sock, value)
 
 
-def add_node(tree, spec, x=0, y=0):
-    """Create the Lama node(s) for ``spec`` in ``tree``; return the top node."""
-    node = tree.nodes.new(_IDNAMES[type(spec)])
+def _layer_group(depth):
+    """The Lama Layer group for a layer at nesting ``depth``: one group nests protocol.DEPTH deep; deeper
+    stacks get a copy of it per DEPTH levels (a closure zone may not run inside itself)."""
+    tree = groups.get_group("layer")
+    copy = depth // protocol.DEPTH
+    if copy == 0:
+        return tree
+    name = LAYER_COPY.format(tree.name, copy * protocol.DEPTH)
+    other = bpy.data.node_groups.get(name)
+    if other is None or other.get(groups.STAMP_KEY) != tree.get(groups.STAMP_KEY):
+        if other is not None:
+            bpy.data.node_groups.remove(other)
+        other = tree.copy()
+        other.name = name
+    return other
+
+
+def add_node(tree, spec, x=0.0, y=0.0, depth=0):
+    """Create the Lama group node(s) for ``spec`` in ``tree``; return the outermost node."""
+    kind = specs.kind_of(spec)
+    node = tree.nodes.new("ShaderNodeGroup")
+    node.node_tree = _layer_group(depth) if kind == "layer" else groups.get_group(kind)
     node.location = (x, y)
-    for field, label in _SOCKETS[type(spec)].items():
-        sock = node.inputs[label]
-        sock.default_value = _value(sock, getattr(spec, field))
-    if isinstance(spec, specs.Conductor):
-        node.fresnel_mode = "1" if spec.fresnel_mode == "artistic" else "0"
-    elif isinstance(spec, specs.Dielectric):
-        node.fresnel_mode = "0" if spec.fresnel_mode == "artistic" else "1"
+    node.width = 240
+    for inp in spec.NODEDEF.spec_inputs:
+        value = getattr(spec, inp.key)
+        if value is not None:
+            set_input(node, inp, value)
     if spec.bump is not None:
         tree.links.new(add_bump(tree, spec.bump, (x - 400, y - 200)), node.inputs["Normal"])
-    if isinstance(spec, specs.Layer):
-        node.mode = spec.mode
-        top = add_node(tree, spec.top, x - 320, y + 260)
-        base = add_node(tree, spec.base, x - 320, y - 260)
+    if kind == "layer":
+        top = add_node(tree, spec.top, x - 320, y + 300, depth + 1)
+        base = add_node(tree, spec.base, x - 320, y - 300, depth + 1)
         tree.links.new(top.outputs[protocol.OUTPUT_LAMA], node.inputs["Top"])
         tree.links.new(base.outputs[protocol.OUTPUT_LAMA], node.inputs["Base"])
-        node.lama_refresh()  # Auto resolves from the base now linked
     return node
 
 
@@ -89,9 +97,7 @@ def build_material(name, spec, outside_ior=1.0):
 
 def evaluate_under(tree, lama_socket, outside_ior, location=(300, -200)):
     """The shader of a Lama bundle evaluated under a medium of IOR ``outside_ior``."""
-    g = trees._Graph(tree)
-    sep = trees._separate(g, lama_socket, location[0], location[1], "Lama")
-    ev = trees._evaluate(g, sep.outputs["build"], location[0] + 200, location[1], label=f"under IOR {outside_ior:g}")
-    ev.inputs["outside_ior"].default_value = outside_ior
-    return ev.outputs["bsdf"]
-
+    b = groups._Builder(tree)
+    sep = groups._separate(b, lama_socket, location[0], location[1], "Lama")
+    return groups._evaluate(b, sep.outputs[protocol.build_name(0)], location[0] + 200, location[1],
+                            {"outside_ior": outside_ior}, label=f"under IOR {outside_ior:g}")

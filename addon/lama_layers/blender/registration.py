@@ -1,10 +1,10 @@
-"""Symmetric registration: classes in order, unregistered in reverse."""
+"""Symmetric registration: classes in order, unregistered in reverse; handlers likewise."""
 
 import bpy
 
-from . import menus, nodes, operators, render
+from . import engine, handlers, ui
 
-_CLASSES = (*nodes.CLASSES, *operators.CLASSES, *menus.CLASSES)
+_CLASSES = (*ui.CLASSES,)
 _registered = False
 
 
@@ -12,10 +12,11 @@ def register():
     global _registered
     if _registered:
         return
-    render.fix_oslquery_path()
+    engine.fix_oslquery_path()
     for cls in _CLASSES:
         bpy.utils.register_class(cls)
-    menus.register()
+    ui.register()
+    handlers.register()
     _registered = True
 
 
@@ -23,7 +24,8 @@ def unregister():
     global _registered
     if not _registered:
         return
-    menus.unregister()
+    handlers.unregister()
+    ui.unregister()
     for cls in reversed(_CLASSES):
         bpy.utils.unregister_class(cls)
     _registered = False

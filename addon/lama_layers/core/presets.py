@@ -18,6 +18,13 @@ CONDUCTORS = {
     "aluminium": ((1.34560, 0.96521, 0.61722), (7.47460, 6.39950, 5.30310)),
 }
 
+SOURCES = {
+    "gold": "Johnson & Christy 1972",
+    "silver": "Johnson & Christy 1972",
+    "copper": "Johnson & Christy 1972",
+    "aluminium": "Rakic 1995",
+}
+
 # Common spellings a user may type.
 ALIASES = {"aluminum": "aluminium", "au": "gold", "ag": "silver", "cu": "copper", "al": "aluminium"}
 

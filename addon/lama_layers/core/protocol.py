@@ -1,25 +1,37 @@
 """The Lama bundle contract: the one place that says what a ``Lama`` link carries.
 
-Every Lama node outputs a ``Lama`` bundle (``NodeSocketBundle``) and a plain
-``BSDF``. The bundle holds
+Every Lama node group outputs a ``Lama`` bundle (``NodeSocketBundle``) and a
+plain ``BSDF``. The bundle holds
 
-* ``build`` -- a node closure: given the *situation* above the material
-  (:data:`BUILD_INPUTS`) it returns the material's shader (:data:`BUILD_OUTPUTS`);
+* ``build_0`` ... ``build_{DEPTH-1}`` -- node closures: given the *situation*
+  above the material (:data:`BUILD_INPUTS`) each returns the material's
+  shader (:data:`BUILD_OUTPUTS`). They are the same function; there are
+  DEPTH copies because Blender refuses to evaluate a closure zone inside an
+  evaluation of the same zone (measured: two nested Lama Layers sharing one
+  group lost the inner base). A layer's ``build_k`` evaluates its top's and
+  base's ``build_{k+1}``, so one *Lama Layer* group nests DEPTH levels deep
+  in a single material -- with or without the add-on;
 * metadata a layer needs to couple a top to a base (:data:`FIELDS`).
 
-A material evaluated *as a top* (``as_top = 1``) returns only what it shows
-above the layer -- for a dielectric its reflection lobe -- composed with
-``layer()`` over ``below``, the already attenuated shader under it. Chaining
-through ``below`` keeps every Cycles ``layer()`` in the *base* slot of the
-next one, which Cycles requires (LAYERING_PHYSICS.md section 3), and lets a
-layer itself be a top.
+A material evaluated *as a top* (``as_top = 1``) returns what it shows above
+the layer over ``below``, the complete shader under it:
+``coat_tint * lobe + (1 - E) * below``, where E is the lobe's albedo (Cycles'
+``layer()`` in OSL, a Fresnel mix in the native implementation). Chaining through ``below``
+keeps every Cycles ``layer()`` in the *base* slot of the next one, as Cycles
+requires, and lets a layer itself be a top.
 
-Bump the version whenever a field is added, removed, renamed or retyped.
+``coat_tint`` is the colour the coats above put on a material. It is applied by
+the material to its own lobes -- the native implementation can only colour a
+closure through its BSDF colour inputs -- so a coat's attenuation travels down
+the situation instead of multiplying a finished shader.
+
+Bump VERSION whenever a field is added, removed, renamed or retyped.
 """
 
 from dataclasses import dataclass
 
-VERSION = 2  # 2: view_eta, above_normal (refraction through the top) and the normal field
+VERSION = 3  # 3: depth-indexed builds, coat_tint and coated (native implementation), plain node groups
+DEPTH = 8
 
 
 @dataclass(frozen=True)
@@ -28,58 +40,63 @@ class Field:
     socket: str  # bundle/closure item type as bpy spells it: FLOAT, RGBA, VECTOR, SHADER, CLOSURE
     default: object
     doc: str
+    osl: str = ""  # the OSL parameter type where it is not the obvious one
 
 
-# Inputs of the ``build`` closure: the situation the material is evaluated in.
+# Inputs of the ``build`` closures: the situation the material is evaluated in.
 BUILD_INPUTS = (
     Field("outside_ior", "FLOAT", 1.0,
           "Absolute IOR of the medium directly above (1 = air, the top's IOR under a coat)."),
-    Field("roughness_floor", "FLOAT", 0.0,
-          "Minimum roughness imposed by a rough layer above (Rough Coating)."),
-    Field("as_top", "FLOAT", 0.0,
-          "1 when evaluated as the top of a layer: return only the lobes seen above, over `below`."),
-    Field("top_weight", "FLOAT", 1.0,
-          "Coverage of this material when evaluated as a top (the layer's topMix)."),
-    Field("below", "SHADER", None,
-          "When as_top = 1: the shader under this material, already attenuated by the layer."),
+    Field("roughness_floor", "FLOAT", 0.0, "Minimum roughness imposed by a rough layer above (Rough Coating)."),
     Field("view_eta", "FLOAT", 1.0,
           "Relative IOR of the (smooth) interfaces the material is seen through, 1 = none: "
           "widens its lobe and refracts its view angle."),
     Field("above_normal", "VECTOR", (0.0, 0.0, 0.0),
-          "Shading normal of the interface above (a bumpy coat), (0,0,0) = flat: "
-          "distorts the material seen through it."),
+          "Shading normal of the interface above (a bumpy coat), (0,0,0) = flat: distorts the material seen through it.",
+          "normal"),
+    Field("coated", "FLOAT", 0.0, "1 under a coating (Rough or Smooth Coating) layer: the tint varies with the view."),
+    Field("coat_tint", "VECTOR", (1.0, 1.0, 1.0), "Colour the coats above put on this material's lobes.", "color"),
+    Field("as_top", "FLOAT", 0.0, "1 when evaluated as the top of a layer: return the lobes seen above over `below`."),
+    Field("top_weight", "FLOAT", 1.0, "Coverage of this material when evaluated as a top (the layer's topMix)."),
+    Field("below", "SHADER", None, "When as_top = 1: the complete shader under this material."),
 )
 
 BUILD_OUTPUTS = (
     Field("bsdf", "SHADER", None, "The material's shader in the given situation."),
 )
 
-# Metadata fields of the bundle, besides ``build``.
+# Metadata fields of the bundle, besides the builds.
 FIELDS = (
     Field("version", "FLOAT", float(VERSION), "Protocol version that produced the bundle."),
-    Field("ior", "FLOAT", 1.0,
-          "IOR of the material's interior as seen by what lies beneath it (1 = no interface)."),
+    Field("ior", "FLOAT", 1.0, "IOR of the material's interior as seen by what lies beneath it (1 = no interface)."),
     Field("roughness", "FLOAT", 0.0,
-          "Lama roughness (alpha = roughness^2) of the light the material sends back: its surface's; "
-          "for a layer the roughest of its levels, 1 over a diffuse."),
-    Field("absorption_color", "RGBA", (1.0, 1.0, 1.0, 1.0),
+          "Lama roughness of the light the material sends back: its surface's; for a layer the roughest of its "
+          "levels, 1 over a diffuse."),
+    Field("absorption_color", "VECTOR", (1.0, 1.0, 1.0),
           "Transmittance reached after absorption_radius of travel through the interior."),
     Field("absorption_radius", "FLOAT", 1.0, "Distance (world units) at which absorption_color is reached."),
-    Field("albedo", "RGBA", (0.0, 0.0, 0.0, 1.0),
-          "Rough estimate of the hemispherical albedo, for inter-reflection under a coat."),
+    Field("albedo", "VECTOR", (0.0, 0.0, 0.0), "Rough estimate of the hemispherical albedo, for inter-reflection."),
     Field("is_diffuse", "FLOAT", 0.0, "1 for a diffuse material (Auto picks Fresnel Blend over it)."),
     Field("normal", "VECTOR", (0.0, 0.0, 0.0), "The material's Normal input, (0,0,0) when not connected."),
 )
 
-BUILD_FIELD = Field("build", "CLOSURE", None, "Closure: situation -> shader.")
-
-# Sockets every Lama node exposes, in order.
 OUTPUT_LAMA = "Lama"
 OUTPUT_BSDF = "BSDF"
 OUTPUTS = (OUTPUT_LAMA, OUTPUT_BSDF)
 
 
-def bundle_fields():
-    """All bundle items in the order they are combined: build first."""
-    return (BUILD_FIELD, *FIELDS)
+def build_name(depth):
+    return f"build_{depth}"
 
+
+BUILD_FIELDS = tuple(Field(build_name(k), "CLOSURE", None, f"Closure: situation -> shader, at nesting depth {k}.")
+                     for k in range(DEPTH))
+
+
+def bundle_fields():
+    """All bundle items in the order they are combined: the builds first."""
+    return (*BUILD_FIELDS, *FIELDS)
+
+
+def situation_defaults():
+    return {f.name: f.default for f in BUILD_INPUTS}

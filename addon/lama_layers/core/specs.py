@@ -1,7 +1,9 @@
 """Material specs: plain, bpy-free descriptions of Lama materials.
 
-Field names are Lama's parameter names (MaterialX ``libraries/bxdf/lama``) in
-snake_case. A spec becomes a Blender material with
+The spec classes are made from the node definitions (``core.nodedefs``):
+one field per input, with its default, range and menu items, so specs, the
+JSON format, the API's keyword arguments and the node groups' sockets are
+one vocabulary. A spec becomes a Blender material with
 ``lama_layers.api.build_material``; the same specs round-trip through JSON::
 
     {"layer": {"mode": "ROUGH_COATING", "top_thickness": 1.0,
@@ -9,30 +11,71 @@ snake_case. A spec becomes a Blender material with
                "base": {"conductor": {"preset": "gold", "roughness": 0.2}}}}
 
 A document is ``{"<kind>": {fields}}`` with kind one of ``diffuse``,
-``conductor``, ``dielectric``, ``layer``; a bump (procedural noise on the
-material's normal) is ``"bump": {"strength": 0.3, "scale": 20}``. Unknown
-keys and wrong types raise :class:`SpecError` naming the key path.
+``conductor``, ``dielectric``, ``layer``; a material may carry a procedural
+bump (Noise -> Bump on its Normal), ``"bump": {"strength": 0.3, "scale": 20}``.
+Every spec is checked when it is made: a value outside its range, of the
+wrong type or not one of a menu's items raises :class:`SpecError` naming the
+key path and what is valid -- nothing that a shader would silently clamp or
+ignore is accepted.
 """
 
 import dataclasses
 import json
 import math
-from dataclasses import dataclass
+import numbers
 
+from . import nodedefs as nd
 from . import presets
 
-MODES = ("AUTO", "FRESNEL_BLEND", "ROUGH_COATING", "SMOOTH_COATING")
-FRESNEL_MODES = ("scientific", "artistic")
+MODES = nd.MODE_IDS
+FRESNEL_MODES = tuple(i.id for i in nd.FRESNEL_MODES)
 
 
 class SpecError(ValueError):
-    """A spec is invalid; the message names the offending key path."""
+    """A spec is invalid; the message names the offending key path and what is valid."""
 
 
-Color = tuple  # three floats, linear scene-referred
+# -- value checks ------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+def _number(path, value, lo=None, hi=None):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise SpecError(f"{path}: expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise SpecError(f"{path}: expected a finite number, got {value!r}")
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise SpecError(f"{path}: {value!r} is outside [{lo:g}, {hi:g}]")
+    return v
+
+
+def _triple(path, value, lo, hi):
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__") or len(value) != 3:
+        raise SpecError(f"{path}: expected three numbers (R, G, B), got {value!r}")
+    return tuple(_number(f"{path}[{i}]", v, lo, hi) for i, v in enumerate(value))
+
+
+def _menu(path, inp, value):
+    if not isinstance(value, str):
+        raise SpecError(f"{path}: expected one of {', '.join(i.id for i in inp.items)}, got {value!r}")
+    item = inp.item(value)
+    if item is None:
+        raise SpecError(f"{path}: {value!r} is not one of {', '.join(i.id for i in inp.items)}")
+    return item.id
+
+
+def check_input(path, inp, value):
+    """``value`` normalised for input ``inp`` (a float, a triple of floats or a menu id), or SpecError."""
+    if inp.type == nd.FLOAT:
+        return _number(path, value, inp.min, inp.max)
+    if inp.type in (nd.COLOR, nd.VECTOR):
+        return _triple(path, value, inp.min, inp.max)
+    if inp.type == nd.MENU:
+        return _menu(path, inp, value)
+    raise SpecError(f"{path}: not a spec field")
+
+
+@dataclasses.dataclass(frozen=True)
 class Bump:
     """Procedural bump (Noise texture -> Bump node) on a material's normal."""
 
@@ -40,80 +83,60 @@ class Bump:
     scale: float = 20.0  # noise frequency in object space
     distance: float = 0.02
 
-    def validate(self, path="bump"):
-        _check_range(path + ".strength", self.strength, 0.0, 1.0)
-        _check_range(path + ".scale", self.scale, 1e-6, math.inf)
-        _check_range(path + ".distance", self.distance, 0.0, math.inf)
-
-
-@dataclass(frozen=True)
-class Diffuse:
-    color: Color = (0.18, 0.18, 0.18)
-    roughness: float = 0.0
-    bump: Bump | None = None
-
-    def validate(self, path="diffuse"):
-        _check_color(path + ".color", self.color, 0.0, 1.0)
-        _check_range(path + ".roughness", self.roughness, 0.0, 1.0)
-
-
-@dataclass(frozen=True)
-class Conductor:
-    """Lama Conductor. ``preset`` (gold, silver, copper, aluminium) fills ior/extinction."""
-
-    preset: str | None = None
-    tint: Color = (1.0, 1.0, 1.0)
-    fresnel_mode: str = "scientific"
-    ior: Color = presets.CONDUCTORS["gold"][0]
-    extinction: Color = presets.CONDUCTORS["gold"][1]
-    reflectivity: Color = (0.9450, 0.7772, 0.3737)
-    edge_color: Color = (0.9979, 0.9813, 0.7523)
-    roughness: float = 0.1
-    bump: Bump | None = None
+    RANGES = {"strength": (0.0, 1.0), "scale": (1e-6, 1e6), "distance": (0.0, 1e3)}
 
     def __post_init__(self):
-        if self.preset is not None:
-            try:
-                n, k = presets.conductor(self.preset)
-            except ValueError as e:
-                raise SpecError(f"conductor.preset: {e}") from None
-            object.__setattr__(self, "ior", n)
-            object.__setattr__(self, "extinction", k)
+        self.validate("bump")
 
-    def validate(self, path="conductor"):
-        _check_choice(path + ".fresnel_mode", self.fresnel_mode, FRESNEL_MODES)
-        _check_color(path + ".tint", self.tint, 0.0, math.inf)
-        _check_color(path + ".ior", self.ior, 1e-4, 100.0)
-        _check_color(path + ".extinction", self.extinction, 0.0, 100.0)
-        _check_color(path + ".reflectivity", self.reflectivity, 0.0, 1.0)
-        _check_color(path + ".edge_color", self.edge_color, 0.0, 1.0)
-        _check_range(path + ".roughness", self.roughness, 0.0, 1.0)
+    def validate(self, path="bump"):
+        for name, (lo, hi) in self.RANGES.items():
+            object.__setattr__(self, name, _number(f"{path}.{name}", getattr(self, name), lo, hi))
 
 
-@dataclass(frozen=True)
-class Dielectric:
-    """Lama Dielectric: a glass standalone; as a top its reflection plus its interior."""
+class _Spec:
+    """What every spec class shares; the fields come from the node definition ``NODEDEF``."""
 
-    reflection_tint: Color = (1.0, 1.0, 1.0)
-    transmission_tint: Color = (1.0, 1.0, 1.0)
-    fresnel_mode: str = "scientific"
-    ior: float = 1.5
-    reflectivity: float = 0.04
-    roughness: float = 0.1
-    absorption_color: Color = (1.0, 1.0, 1.0)
-    absorption_radius: float = 1.0
-    bump: Bump | None = None
+    NODEDEF = None
+    OPTIONAL = ()  # fields that may be None ("not given")
 
-    def validate(self, path="dielectric"):
-        _check_choice(path + ".fresnel_mode", self.fresnel_mode, FRESNEL_MODES)
-        _check_color(path + ".reflection_tint", self.reflection_tint, 0.0, math.inf)
-        _check_color(path + ".transmission_tint", self.transmission_tint, 0.0, math.inf)
-        _check_range(path + ".ior", self.ior, 1.0, 3.0)
-        _check_range(path + ".reflectivity", self.reflectivity, 0.0, 0.99)
-        _check_range(path + ".roughness", self.roughness, 0.0, 1.0)
-        _check_color(path + ".absorption_color", self.absorption_color, 0.0, 1.0)
-        _check_range(path + ".absorption_radius", self.absorption_radius, 1e-6, math.inf)
+    def __post_init__(self):
+        self.validate(self.NODEDEF.kind)
 
+    def validate(self, path):
+        for inp in self.NODEDEF.spec_inputs:
+            value = getattr(self, inp.key)
+            if value is None and inp.key in self.OPTIONAL:
+                continue
+            object.__setattr__(self, inp.key, check_input(f"{path}.{inp.key}", inp, value))
+        if self.NODEDEF.kind != "layer":
+            bump = getattr(self, "bump", None)
+            if bump is not None:
+                if not isinstance(bump, Bump):
+                    raise SpecError(f"{path}.bump: expected a Bump (api.bump(...)) or None, got {bump!r}")
+                bump.validate(f"{path}.bump")
+        self._check(path)
+
+    def _check(self, path):
+        pass
+
+
+class _Conductor(_Spec):
+    OPTIONAL = ("ior", "extinction")
+
+    def _check(self, path):
+        if self.preset != "custom" and (self.ior is not None or self.extinction is not None):
+            raise SpecError(f"{path}: give either preset ({self.preset!r}) or ior/extinction, not both "
+                            "(the preset sets n and k)")
+
+    @property
+    def nk(self):
+        """(n, k) the node renders with in the Scientific mode: the preset's, or ior/extinction (default gold)."""
+        if self.preset != "custom":
+            return presets.CONDUCTORS[self.preset]
+        return (self.ior or nd.GOLD_N, self.extinction or nd.GOLD_K)
+
+
+class _Dielectric(_Spec):
     @property
     def effective_ior(self):
         """IOR whichever Fresnel mode is used (artistic reflectivity = F0)."""
@@ -123,34 +146,46 @@ class Dielectric:
         return self.ior
 
 
-@dataclass(frozen=True)
-class Layer:
-    """Lama Layer: ``top`` over ``base`` with a layering ``mode``."""
-
-    top: "Spec"
-    base: "Spec"
-    mode: str = "AUTO"
-    top_mix: float = 1.0
-    top_thickness: float = 0.0
-
-    def validate(self, path="layer"):
-        _check_choice(path + ".mode", self.mode, MODES)
-        _check_range(path + ".top_mix", self.top_mix, 0.0, 1.0)
-        _check_range(path + ".top_thickness", self.top_thickness, 0.0, math.inf)
+class _Layer(_Spec):
+    def validate(self, path):
         for name in ("top", "base"):
             child = getattr(self, name)
             if not isinstance(child, SPEC_TYPES):
                 raise SpecError(f"{path}.{name}: expected a material spec, got {type(child).__name__}")
             child.validate(f"{path}.{name}.{kind_of(child)}")
+        super().validate(path)
 
     @property
     def bump(self):
         return None
 
 
-Spec = Diffuse | Conductor | Dielectric | Layer
+def _spec_class(nodedef, base, name):
+    fields = []
+    if nodedef.kind == "layer":
+        fields += [("top", object), ("base", object)]
+    for inp in nodedef.spec_inputs:
+        default = inp.default
+        if nodedef.kind == "conductor" and inp.key in ("ior", "extinction"):
+            default = None  # "not given": the preset or the node's default (gold) applies
+        fields.append((inp.key, object, dataclasses.field(default=default)))
+    if nodedef.kind != "layer":
+        fields.append(("bump", object, dataclasses.field(default=None)))
+    doc = nodedef.label + ": " + nodedef.doc + "\n\nFields (``core.nodedefs``):\n" + "\n".join(
+        f"    {i.key} = {i.default!r}: {i.doc}" for i in nodedef.spec_inputs)
+    cls = dataclasses.make_dataclass(name, fields, bases=(base,), frozen=True,
+                                     namespace={"NODEDEF": nodedef, "__doc__": doc})
+    cls.__module__ = __name__
+    return cls
+
+
+Diffuse = _spec_class(nd.DIFFUSE, _Spec, "Diffuse")
+Conductor = _spec_class(nd.CONDUCTOR, _Conductor, "Conductor")
+Dielectric = _spec_class(nd.DIELECTRIC, _Dielectric, "Dielectric")
+Layer = _spec_class(nd.LAYER, _Layer, "Layer")
+
 SPEC_TYPES = (Diffuse, Conductor, Dielectric, Layer)
-KINDS = {"diffuse": Diffuse, "conductor": Conductor, "dielectric": Dielectric, "layer": Layer}
+KINDS = {cls.NODEDEF.kind: cls for cls in SPEC_TYPES}
 
 
 def kind_of(spec):
@@ -161,7 +196,7 @@ def kind_of(spec):
 
 
 def resolve_mode(spec):
-    """The mode a Layer really uses: Auto is Fresnel Blend over a diffuse base."""
+    """The mode a Layer really uses: Auto is Fresnel Blend over a diffuse base (the node's own rule)."""
     if spec.mode != "AUTO":
         return spec.mode
     return "FRESNEL_BLEND" if is_diffuse(spec.base) else "ROUGH_COATING"
@@ -171,14 +206,13 @@ def is_diffuse(spec):
     """Whether a material is diffuse for Auto's purpose (a layer: its top)."""
     if isinstance(spec, Layer):
         return is_diffuse(spec.top)
-    return isinstance(spec, Diffuse)
+    return spec.NODEDEF.is_diffuse
 
 
-# -- dict / JSON ---------------------------------------------------------------
+# -- dict / JSON ----------------------------------------------------------------------------------------
 
 
 def spec_to_dict(spec):
-    kind = kind_of(spec)
     out = {}
     for f in dataclasses.fields(spec):
         value = getattr(spec, f.name)
@@ -191,40 +225,71 @@ def spec_to_dict(spec):
         elif isinstance(value, tuple):
             value = list(value)
         out[f.name] = value
-    if isinstance(spec, Conductor) and spec.preset is not None:
-        out.pop("ior", None)
-        out.pop("extinction", None)
-    return {kind: out}
+    return {kind_of(spec): out}
 
 
-def spec_from_dict(doc, path=""):
+MAX_DEPTH = 64  # nesting of layers in one document
+
+
+def spec_from_dict(doc, path="", depth=0):
     """Build and validate a spec from ``{"kind": {fields}}``."""
+    where = path or "spec"
+    if depth > MAX_DEPTH:
+        raise SpecError(f"{where}: layers nested deeper than {MAX_DEPTH}")
     if not isinstance(doc, dict) or len(doc) != 1:
-        where = path or "spec"
         raise SpecError(f"{where}: expected one key naming the material kind ({', '.join(KINDS)}), got {doc!r}")
     (kind, fields), = doc.items()
-    here = f"{path}.{kind}" if path else kind
+    here = f"{path}.{kind}" if path else str(kind)
     if kind not in KINDS:
         raise SpecError(f"{here}: unknown material kind {kind!r}; use one of {', '.join(KINDS)}")
     if not isinstance(fields, dict):
         raise SpecError(f"{here}: expected an object of fields, got {type(fields).__name__}")
     cls = KINDS[kind]
-    known = {f.name: f for f in dataclasses.fields(cls)}
+    known = {f.name for f in dataclasses.fields(cls)}
     kwargs = {}
     for key, value in fields.items():
         if key not in known:
-            raise SpecError(f"{here}.{key}: unknown key; valid keys are {', '.join(known)}")
-        kwargs[key] = _convert(f"{here}.{key}", key, value, cls)
-    missing = [n for n, f in known.items()
-               if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING and n not in kwargs]
+            raise SpecError(f"{here}.{key}: unknown key; valid keys are {', '.join(sorted(known))}")
+        if key in ("top", "base"):
+            kwargs[key] = spec_from_dict(value, f"{here}.{key}", depth + 1)
+        elif key == "bump":
+            kwargs[key] = _bump_from_dict(f"{here}.bump", value)
+        else:
+            inp = cls.NODEDEF.input(key)
+            if inp.type in (nd.COLOR, nd.VECTOR) and isinstance(value, numbers.Real) and not isinstance(value, bool):
+                value = [value] * 3  # one number for a grey colour
+            kwargs[key] = check_input(f"{here}.{key}", inp, value)
+    missing = [n for n in ("top", "base") if kind == "layer" and n not in kwargs]
     if missing:
         raise SpecError(f"{here}: missing required key(s) {', '.join(missing)}")
     try:
-        spec = cls(**kwargs)
+        return _construct(cls, kwargs, here)
     except SpecError as e:
-        raise SpecError(f"{path + '.' if path else ''}{e}") from None
-    spec.validate(here)
+        msg = str(e)
+        raise SpecError(msg if msg.startswith(here) else f"{here}: {msg}") from None
+
+
+def _construct(cls, kwargs, path):
+    spec = object.__new__(cls)  # validate with the document's key path, not the bare kind
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else None
+        object.__setattr__(spec, f.name, kwargs.get(f.name, default))
+    spec.validate(path)
     return spec
+
+
+def _bump_from_dict(path, value):
+    if not isinstance(value, dict):
+        raise SpecError(f"{path}: expected an object like {{\"strength\": 0.3}}, got {value!r}")
+    known = {f.name for f in dataclasses.fields(Bump)}
+    for k in value:
+        if k not in known:
+            raise SpecError(f"{path}.{k}: unknown key; valid keys are {', '.join(sorted(known))}")
+    bump = object.__new__(Bump)
+    for f in dataclasses.fields(Bump):
+        object.__setattr__(bump, f.name, value.get(f.name, f.default))
+    bump.validate(path)
+    return bump
 
 
 def load_spec(path):
@@ -234,67 +299,25 @@ def load_spec(path):
             doc = json.load(fh)
     except FileNotFoundError:
         raise SpecError(f"{path}: spec file not found") from None
+    except IsADirectoryError:
+        raise SpecError(f"{path}: is a folder, not a spec file") from None
+    except UnicodeDecodeError as e:
+        raise SpecError(f"{path}: not UTF-8 text ({e.reason} at byte {e.start})") from None
+    except RecursionError:
+        raise SpecError(f"{path}: nested too deeply to read") from None
     except json.JSONDecodeError as e:
         raise SpecError(f"{path}: not valid JSON ({e})") from None
+    except OSError as e:
+        raise SpecError(f"{path}: cannot read ({e.strerror})") from None
     try:
         return spec_from_dict(doc)
     except SpecError as e:
         raise SpecError(f"{path}: {e}") from None
+    except RecursionError:
+        raise SpecError(f"{path}: nested too deeply") from None
 
 
 def save_spec(spec, path):
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(spec_to_dict(spec), fh, indent=2)
         fh.write("\n")
-
-
-def _convert(path, key, value, cls):
-    if key in ("top", "base"):
-        return spec_from_dict(value, path)
-    if key == "bump":
-        if not isinstance(value, dict):
-            raise SpecError(f"{path}: expected an object like {{\"strength\": 0.3}}, got {value!r}")
-        known = {f.name for f in dataclasses.fields(Bump)}
-        for k in value:
-            if k not in known:
-                raise SpecError(f"{path}.{k}: unknown key; valid keys are {', '.join(sorted(known))}")
-        bump = Bump(**{k: _number(f"{path}.{k}", v) for k, v in value.items()})
-        bump.validate(path)
-        return bump
-    default = {f.name: f.default for f in dataclasses.fields(cls)}[key]
-    if key in ("mode", "fresnel_mode", "preset"):
-        if not isinstance(value, str):
-            raise SpecError(f"{path}: expected a string, got {value!r}")
-        return value.upper() if key == "mode" else value.lower()
-    if isinstance(default, tuple):
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            value = [value] * 3
-        if not isinstance(value, (list, tuple)) or len(value) != 3:
-            raise SpecError(f"{path}: expected three numbers (a colour or vector), got {value!r}")
-        return tuple(_number(f"{path}[{i}]", v) for i, v in enumerate(value))
-    return _number(path, value)
-
-
-def _number(path, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpecError(f"{path}: expected a number, got {value!r}")
-    if not math.isfinite(value):
-        raise SpecError(f"{path}: expected a finite number, got {value!r}")
-    return float(value)
-
-
-def _check_range(path, value, lo, hi):
-    if not isinstance(value, (int, float)) or not (lo <= value <= hi):
-        raise SpecError(f"{path}: {value!r} is outside [{lo}, {hi}]")
-
-
-def _check_color(path, value, lo, hi):
-    if not isinstance(value, tuple) or len(value) != 3:
-        raise SpecError(f"{path}: expected three numbers, got {value!r}")
-    for i, v in enumerate(value):
-        _check_range(f"{path}[{i}]", v, lo, hi)
-
-
-def _check_choice(path, value, choices):
-    if value not in choices:
-        raise SpecError(f"{path}: {value!r} is not one of {', '.join(choices)}")

@@ -21,10 +21,10 @@ def _clear_scene(scene):
         bpy.data.objects.remove(obj)
 
 
-def build(scene, material, kind="furnace", resolution=32, samples=16, seed=0, world=1.0):
+def build(scene, material, kind="furnace", resolution=32, samples=16, seed=0, world=1.0, backend="osl"):
     _clear_scene(scene)
-    render.configure_cycles(scene, samples=samples, resolution=(resolution, resolution), seed=seed,
-                            film_filter=0.01)
+    render.configure(scene, backend=backend, samples=samples, resolution=(resolution, resolution), seed=seed,
+                     film_filter=0.01)
     mesh = bpy.data.meshes.new("lama_probe")
     obj = bpy.data.objects.new("lama_probe", mesh)
     scene.collection.objects.link(obj)

@@ -1,0 +1,372 @@
+"""Every formula of Lama Layers, defined once (see ``ops`` for how they run).
+
+Sources: Weidlich & Wilkie 2007 (thin-layer model), OpenPBR's coat, RenderMan
+Lama / MaterialX ``libraries/bxdf/lama``, pbrt-v4's LayeredBxDF; the guards
+follow ``docs/physics.md`` ("Numerical pitfalls"). ``o`` is the ops object;
+FLOAT, COLOR and VECTOR annotate each input and output. A formula's
+docstring becomes the comment over its OSL function in ``osl/lama_physics.h``.
+"""
+
+from .ops import COLOR, FLOAT, VECTOR, formula
+
+# The interface is absent below this |eta - 1|: Fresnel is 0, nothing refracts
+# (Cycles' microfacet code is singular at IOR 1, pbrt treats eta == 1 as a pass-through).
+ETA_EPS = 1e-4
+
+
+# -- parameters as the nodes take them ----------------------------------------------------------
+
+
+@formula
+def alpha(o, roughness: FLOAT) -> FLOAT:
+    """Lama/MaterialX roughness mapping: alpha = roughness^2, floored at 1e-6
+    (lama_conductor.mtlx, roughness_anisotropic_squared_clamped)."""
+    r = o.let("r", o.clamp(roughness, 0.0, 1.0))
+    return o.max(r * r, 1e-6)
+
+
+@formula
+def ior_from_reflectivity(o, f0: FLOAT) -> FLOAT:
+    """IOR of a dielectric whose normal-incidence reflectance is f0 (the Artistic Fresnel mode)."""
+    s = o.let("s", o.sqrt(o.clamp(f0, 0.0, 0.99)))
+    return (1.0 + s) / (1.0 - s)
+
+
+@formula(outputs=("n", "k"))
+def artistic_ior(o, reflectivity: COLOR, edge_color: COLOR) -> (COLOR, COLOR):
+    """Artistic conductor Fresnel (reflectivity, edge colour) -> complex IOR n + ik
+    (Gulbrandsen 2014, "Artist Friendly Metallic Fresnel", JCGT 3(4); MaterialX's artistic_ior)."""
+    r = o.let("r", o.clamp(reflectivity, 0.0, 0.99))
+    g = o.let("g", o.clamp(edge_color, 0.0, 1.0))
+    sr = o.let("sr", o.sqrt(r))
+    n_min = o.let("n_min", (1.0 - r) / (1.0 + r))
+    n_max = o.let("n_max", (1.0 + sr) / (1.0 - sr))
+    n = o.let("n", o.mix(n_max, n_min, g))
+    k2 = o.let("k2", ((n + 1.0) * (n + 1.0) * r - (n - 1.0) * (n - 1.0)) / (1.0 - r))
+    return n, o.sqrt(o.max(k2, 0.0))
+
+
+@formula(outputs=("n", "k"))
+def conductor_ior(o, fresnel_mode: FLOAT, ior: COLOR, extinction: COLOR, reflectivity: COLOR,
+                  edge_color: COLOR) -> (COLOR, COLOR):
+    """Complex IOR of a Lama Conductor whichever Fresnel Mode (0 Scientific: n, k; 1 Artistic)."""
+    an, ak = artistic_ior(o, reflectivity, edge_color)
+    artistic = o.gt(fresnel_mode, 0.5)
+    return o.select(artistic, an, o.max(ior, 0.0)), o.select(artistic, ak, o.max(extinction, 0.0))
+
+
+@formula
+def dielectric_ior(o, fresnel_mode: FLOAT, ior: FLOAT, reflectivity: FLOAT) -> FLOAT:
+    """IOR of a Lama Dielectric whichever Fresnel Mode (0 Scientific: IOR; 1 Artistic: reflectivity)."""
+    return o.select(o.gt(fresnel_mode, 0.5), ior_from_reflectivity(o, reflectivity), o.clamp(ior, 1.0, 3.0))
+
+
+# -- interfaces ---------------------------------------------------------------------------------
+
+
+@formula
+def relative_ior(o, ior: FLOAT, outside_ior: FLOAT) -> FLOAT:
+    """Relative IOR of a dielectric under a medium: below 1 it is inverted (no spurious
+    TIR ring: OpenPBR's specular_to_coat_ior_ratio_tir_fix), near 1 it snaps to exactly 1."""
+    eta = o.let("eta", ior / o.max(outside_ior, 1e-4))
+    eta = o.let("eta_up", o.select(o.lt(eta, 1.0), 1.0 / eta, eta))
+    return o.select(o.lt(o.abs(eta - 1.0), ETA_EPS), 1.0, eta)
+
+
+@formula
+def fresnel_dielectric(o, cos_i: FLOAT, eta: FLOAT) -> FLOAT:
+    """Unpolarised Fresnel reflectance of a smooth dielectric interface, eta = n_inside / n_outside
+    (Walter et al. 2007, eq. 22): 1 under total internal reflection, 0 when there is no interface."""
+    c = o.let("c", o.clamp(cos_i, 0.0, 1.0))
+    g2 = o.let("g2", eta * eta - 1.0 + c * c)
+    g = o.let("g", o.sqrt(o.max(g2, 0.0)))
+    a = o.let("a", (g - c) / o.max(g + c, 1e-12))
+    b = o.let("b", (c * (g + c) - 1.0) / (c * (g - c) + 1.0))
+    f = o.select(o.gt(g2, 0.0), 0.5 * a * a * (1.0 + b * b), 1.0)
+    return o.select(o.lt(o.abs(eta - 1.0), ETA_EPS), 0.0, f)
+
+
+@formula
+def refracted_cos(o, cos_o: FLOAT, eta: FLOAT) -> FLOAT:
+    """Cosine of a ray refracted into a medium of relative IOR eta >= 1 (Snell): never below
+    sqrt(1 - 1/eta^2), so a path length 1/cos stays finite except at eta = 1 (kept >= 1e-4)."""
+    c = o.let("c", o.clamp(cos_o, 1e-4, 1.0))
+    inv2 = o.let("inv2", 1.0 / o.max(eta * eta, 1.0))
+    return o.sqrt(o.max(o.fma(c * c, inv2, 1.0 - inv2), 1e-8))
+
+
+@formula
+def transmittance(o, absorption_color: COLOR, length_over_radius: FLOAT) -> COLOR:
+    """absorption_color^(length / radius): the colour is reached after absorption_radius of travel
+    (Lama Dielectric). No path means no absorption whatever the colour (avoids pow(0, 0), 0 * inf)."""
+    x = o.max(length_over_radius, 0.0)
+    return o.select(o.gt(length_over_radius, 0.0), o.pow(o.clamp(absorption_color, 0.0, 1.0), x), o.color(1.0))
+
+
+# 4-point Gauss-Legendre nodes and weights on [-1, 1].
+_GL_X = (-0.8611363115940526, -0.3399810435848563, 0.3399810435848563, 0.8611363115940526)
+_GL_W = (0.3478548451374538, 0.6521451548625461, 0.6521451548625461, 0.3478548451374538)
+
+
+@formula(outputs=("e_out", "r_in"))
+def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR, COLOR):
+    """Light exchanged between a diffuse base and the coat above it, all bounces, thin-layer limit
+    (Weidlich & Wilkie's assumptions; pbrt-v4's LayeredBxDF without scattering in the medium).
+    Light scattered up by the base, cosine-distributed inside the coat, leaves with
+        e_out = int_{mu_c}^1 2 mu tau(mu) (1 - F_int(mu)) dmu
+    and comes back down (internal reflection; total below mu_c) with
+        r_in = int_0^1 2 mu tau(mu)^2 dmu - int_{mu_c}^1 2 mu tau(mu)^2 (1 - F_int(mu)) dmu,
+    tau(mu) = c^(x / mu), x = thickness / radius; so without absorption e_out + r_in = 1 exactly.
+    4-point Gauss-Legendre on each interval; on [mu_c, 1] in s with mu = mu_c + (1 - mu_c) s^2,
+    which removes the sqrt(mu - mu_c) of the Fresnel transmission at the critical angle."""
+    mu_c = o.let("mu_c", o.sqrt(o.max(1.0 - 1.0 / o.max(eta * eta, 1.0), 0.0)))
+    all_ = e_out = escaped2 = 0.0
+    for i in range(4):
+        m = 0.5 * (_GL_X[i] + 1.0)  # on [0, 1]
+        t = o.let(f"t{i}", transmittance(o, absorption_color, x / m))
+        all_ = o.let("all_paths", all_ + (0.5 * _GL_W[i] * 2.0 * m) * t * t)
+        u = o.let(f"u{i}", o.fma(1.0 - mu_c, m * m, mu_c))  # on [mu_c, 1]
+        du = (1.0 - mu_c) * (0.5 * _GL_W[i] * 2.0 * m)
+        tu = o.let(f"tu{i}", transmittance(o, absorption_color, x / u))
+        escape = o.let(f"escape{i}", du * 2.0 * u * (1.0 - fresnel_dielectric(o, u, 1.0 / o.max(eta, 1.0))))
+        e_out = o.let("e_out", e_out + escape * tu)
+        escaped2 = o.let("escaped2", escaped2 + escape * tu * tu)
+    return e_out, o.max(all_ - escaped2, 0.0)
+
+
+@formula
+def coating_weight(o, cos_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
+                   thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR) -> COLOR:
+    """Weight of the base under a coat beyond the view-side Fresnel that the top's layering
+    already applies (Cycles' layer(), or the native top's Fresnel mix):
+      smooth base:  the light ray mirrors the view ray, both cross the coat at the refracted
+                    angle:                tau^2 (1 - F) / (1 - E tau^2 F);
+      diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
+                    inside:               tau e_out / (1 - E r_in);
+    1 / (1 - E ...) sums the inter-reflections between the base (albedo E) and the coat;
+    base_roughness in [0, 1] blends the two (1 = diffuse)."""
+    e = o.let("e", o.max(eta, 1.0))
+    r_b = o.let("r_b", o.clamp(base_roughness, 0.0, 1.0))
+    x = o.let("x", o.max(thickness, 0.0) / o.max(absorption_radius, 1e-6))
+    E = o.let("E", o.clamp(base_albedo, 0.0, 1.0))
+    tau = o.let("tau", transmittance(o, absorption_color, x / refracted_cos(o, cos_o, e)))
+    F = o.let("F", fresnel_dielectric(o, cos_o, e))
+    tau2 = o.let("tau2", tau * tau)
+    w_smooth = o.let("w_smooth", tau2 * (1.0 - F) / o.max(1.0 - E * tau2 * F, 1e-6))
+    e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
+    w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - E * r_in, 1e-6))
+    return o.mix(w_smooth, w_diffuse, r_b)
+
+
+# -- a layer: what it tells its base, and what it tells the layer above ---------------------------------
+
+
+@formula
+def refraction_roughness(o, top_roughness: FLOAT, eta: FLOAT) -> FLOAT:
+    """Roughness a rough top of relative IOR eta gives the base it covers, seen from outside
+    (Rough Coating's clamp). A facet tilted by t deviates a ray crossing it by about (eta - 1) t
+    (small angles); the ray crosses twice through independent facets, so the base's reflection
+    spreads by (eta - 1) sqrt(2) t where a facet reflecting it would spread it by 2 t: the base acts
+    as if its slopes were (eta - 1) / sqrt(2) of the top's. alpha scales with slope, roughness =
+    sqrt(alpha): r_top sqrt((eta - 1) / sqrt 2), capped at Lama's clamp (the top's own roughness),
+    0 at eta = 1 where a rough top is no interface (OpenPBR issue #239)."""
+    k = o.sqrt(o.max((eta - 1.0) * 0.7071067811865476, 0.0))
+    return o.clamp(top_roughness, 0.0, 1.0) * o.min(k, 1.0)
+
+
+@formula(outputs=("outside_ior", "roughness_floor", "view_eta", "above_normal", "coated"))
+def base_situation(o, coating: FLOAT, rough: FLOAT, top_mix: FLOAT, outside_ior: FLOAT, roughness_floor: FLOAT,
+                   view_eta: FLOAT, above_normal: VECTOR, coated: FLOAT, top_ior: FLOAT, top_roughness: FLOAT,
+                   top_normal: VECTOR) -> (FLOAT, FLOAT, FLOAT, VECTOR, FLOAT):
+    """The situation a layer evaluates its base in. coating = 1 for Rough and Smooth Coating (0 for
+    Fresnel Blend, which evaluates the base as if the top were absent), rough = 1 for Rough Coating.
+    Relative IOR: the medium above the base is the top (OpenPBR's lerp by coverage). Refraction
+    through the top, treated as smooth: the base is seen through eta = top IOR / outside IOR, blended
+    toward 1 by coverage and compounded with the interfaces above; a bumpy top's normal distorts it.
+    Rough Coating clamps the base's roughness up to what the top's refraction scatters it to.
+    coated says the base is under a coat (its tint then varies with the view)."""
+    m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
+    eta = o.let("eta", top_ior / o.max(outside_ior, 1e-4))
+    below_ior = o.fma(top_ior - outside_ior, m, outside_ior)
+    below_view_eta = view_eta * o.fma(eta - 1.0, m, 1.0)
+    floor = o.max(roughness_floor, refraction_roughness(o, top_roughness, eta) * (m * o.clamp(rough, 0.0, 1.0)))
+    normal = o.select(o.gt(coating, 0.5), top_normal, above_normal)
+    return below_ior, floor, below_view_eta, normal, o.max(coated, o.gt(m, 0.0))
+
+
+@formula
+def base_weight(o, cos_o: FLOAT, coating: FLOAT, top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT,
+                absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT, base_roughness: FLOAT,
+                base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR) -> COLOR:
+    """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
+    roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
+    topMix = 0 gives exactly the base."""
+    r_b = o.max(o.max(base_roughness, base_floor), base_is_diffuse)
+    w = coating_weight(o, cos_o, top_ior / o.max(outside_ior, 1e-4), absorption_color, absorption_radius,
+                       thickness, r_b, base_albedo)
+    m = o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0)
+    return o.mix(o.color(1.0), w, m)
+
+
+@formula
+def layer_roughness(o, top_roughness: FLOAT, base_roughness: FLOAT, base_is_diffuse: FLOAT) -> FLOAT:
+    """Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
+    the layer above must trap the diffuse light it sends up as it would a bare diffuse's)."""
+    return o.max(o.max(top_roughness, base_roughness), base_is_diffuse)
+
+
+@formula
+def layer_albedo(o, top_mix: FLOAT, top_albedo: COLOR, base_albedo: COLOR) -> COLOR:
+    """Rough albedo of a layer for the inter-reflection estimate of a coat above it:
+    1 - (1 - topMix E_top)(1 - E_base)."""
+    return 1.0 - (1.0 - o.clamp(top_mix, 0.0, 1.0) * top_albedo) * (1.0 - base_albedo)
+
+
+# -- a base seen through a coat (Rough and Smooth Coating) -----------------------------------------
+
+
+@formula
+def shading_normal(o, normal_input: VECTOR, geometric_normal: VECTOR) -> VECTOR:
+    """A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0))."""
+    return o.select(o.gt(o.length(normal_input), 1e-6), o.normalize(normal_input), geometric_normal)
+
+
+@formula
+def seen_alpha(o, roughness: FLOAT, roughness_floor: FLOAT, view_eta: FLOAT) -> FLOAT:
+    """Lobe widening seen through a coat of relative IOR view_eta: near the normal Snell's law scales
+    angles by eta, and a reflection inside, theta_o' = 2h - theta_i', leaves at 2 eta h - theta_i:
+    the facet slopes seen from outside are eta times steeper, alpha_seen = eta alpha; then the
+    roughness floor, and at most 1."""
+    a = alpha(o, roughness) * o.max(view_eta, 1.0)
+    return o.clamp(o.max(a, alpha(o, roughness_floor)), 1e-6, 1.0)
+
+
+@formula
+def seen_normal(o, base_normal: VECTOR, geometric_normal: VECTOR, view_eta: FLOAT, above_normal: VECTOR) -> VECTOR:
+    """Distortion by a bumpy coat: to first order a tilt d of the interface tilts the refracted rays
+    by (1 - 1/eta) d, as if the base's normal were tilted so. Unchanged without a coat or a bump."""
+    tilted = o.normalize(base_normal + (1.0 - 1.0 / o.max(view_eta, 1.0)) *
+                         (o.normalize(above_normal) - geometric_normal))
+    bumpy = o.gt(o.length(above_normal), 1e-6)
+    coated = o.gt(view_eta, 1.0 + ETA_EPS)
+    return o.select(coated, o.select(bumpy, tilted, base_normal), base_normal)
+
+
+@formula
+def fresnel_conductor(o, cos_i: FLOAT, n: COLOR, k: COLOR) -> COLOR:
+    """Unpolarised Fresnel reflectance of a conductor of complex IOR n + ik (relative to the medium
+    above): the common closed form that assumes n^2 + k^2 >> sin^2."""
+    c = o.let("c", o.clamp(cos_i, 0.0, 1.0))
+    c2 = o.let("c2", c * c)
+    t0 = o.let("t0", n * n + k * k)
+    t1 = o.let("t1", t0 * c2)
+    nc2 = o.let("nc2", 2.0 * c * n)
+    rs = (t0 - nc2 + c2) / (t0 + nc2 + c2)
+    rp = (t1 - nc2 + 1.0) / (t1 + nc2 + 1.0)
+    return 0.5 * (rs + rp)
+
+
+@formula(outputs=("n", "k"))
+def conductor_under(o, n: COLOR, k: COLOR, outside_ior: FLOAT) -> (COLOR, COLOR):
+    """A conductor's n, k relative to the medium above it (pbrt-v4's CoatedConductor divides by the
+    interface's eta)."""
+    eta = o.max(outside_ior, 1e-4)
+    return o.max(n, 1e-4) / eta, o.max(k, 0.0) / eta
+
+
+@formula
+def seen_fresnel_conductor(o, cos_o: FLOAT, view_eta: FLOAT, n: COLOR, k: COLOR) -> COLOR:
+    """The conductor closure evaluates its Fresnel at the outside angle; under a coat the light meets
+    the base at the refracted one: the factor F(cos_t) / F(cos_o) (1 without a coat)."""
+    f = fresnel_conductor(o, cos_o, n, k)
+    ft = fresnel_conductor(o, refracted_cos(o, cos_o, view_eta), n, k)
+    ratio = o.clamp(ft / o.max(f, 1e-4), 0.0, 1.0)
+    return o.select(o.gt(view_eta, 1.0 + ETA_EPS), ratio, o.color(1.0))
+
+
+@formula
+def seen_fresnel_dielectric(o, cos_o: FLOAT, view_eta: FLOAT, eta: FLOAT) -> FLOAT:
+    """As seen_fresnel_conductor, for a dielectric base of relative IOR eta (1 when it is no interface)."""
+    ratio = o.clamp(fresnel_dielectric(o, refracted_cos(o, cos_o, view_eta), eta) /
+                    o.max(fresnel_dielectric(o, cos_o, eta), 1e-4), 0.0, 1.0)
+    interface = o.gt(o.abs(eta - 1.0), 1e-6)
+    return o.select(o.gt(view_eta, 1.0 + ETA_EPS), o.select(interface, ratio, 1.0), 1.0)
+
+
+# -- what the bundle tells a layer about a material -----------------------------------------------------
+
+
+@formula
+def conductor_albedo(o, n: COLOR, k: COLOR, tint: COLOR) -> COLOR:
+    """Normal-incidence reflectance tint ((n-1)^2 + k^2) / ((n+1)^2 + k^2): the conductor's albedo
+    estimate for the inter-reflection under a coat."""
+    num = (n - 1.0) * (n - 1.0) + k * k
+    return o.clamp(tint, 0.0, 1.0) * num / o.max((n + 1.0) * (n + 1.0) + k * k, 1e-6)
+
+
+@formula
+def dielectric_albedo(o, ior: FLOAT, reflection_tint: COLOR) -> COLOR:
+    """Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2."""
+    r = (ior - 1.0) / (ior + 1.0)
+    return o.clamp(reflection_tint, 0.0, 1.0) * (r * r)
+
+
+@formula(outputs=("color", "density"))
+def absorption_volume(o, absorption_color: COLOR, absorption_radius: FLOAT) -> (COLOR, FLOAT):
+    """Volume Absorption inputs for a Lama Dielectric's interior: sigma_a = -ln(absorptionColor) /
+    absorptionRadius per channel (a unit of absorptionRadius leaves exactly absorptionColor). Cycles'
+    Volume Absorption has sigma_a = density (1 - color), so the density carries the largest channel
+    and the colour the ratios."""
+    sigma = o.let("sigma", -o.log(o.max(absorption_color, 1e-6)) / o.max(absorption_radius, 1e-6))
+    density = o.let("density", o.max_channel(sigma))
+    return 1.0 - sigma / o.max(density, 1e-9), density
+
+
+# -- the native implementation (Blender's own BSDF nodes: Cycles SVM, every GPU, EEVEE) -------------------
+# A native BSDF node takes a colour but cannot be multiplied by one afterwards, and has no layer():
+# what these compute goes into BSDF colour inputs and Mix Shader factors.
+
+
+@formula
+def mean_channel(o, c: COLOR) -> FLOAT:
+    """The grey a colour weight becomes where only a grey weight can be applied (an opaque shader)."""
+    return o.channel_sum(c) * (1.0 / 3.0)
+
+
+@formula(outputs=("color", "approximate"))
+def native_conductor(o, cos_o: FLOAT, view_eta: FLOAT, n: COLOR, k: COLOR, tint: COLOR, coat_tint: COLOR,
+                     coated: FLOAT) -> (COLOR, FLOAT):
+    """A conductor under a coat (or tinted): a glossy lobe whose colour is the Fresnel at the refracted
+    view angle times the tints; approximate = 1 then, 0 where Cycles' conductor closure is exact
+    (no coat, no tint)."""
+    f = fresnel_conductor(o, refracted_cos(o, cos_o, view_eta), n, k)
+    t = o.clamp(tint, 0.0, 1.0)
+    tinted = o.gt(3.0 - o.channel_sum(t), 1e-6)
+    return t * coat_tint * f, o.max(o.clamp(coated, 0.0, 1.0), tinted)
+
+
+@formula
+def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
+    """Directional albedo of a dielectric top's reflection (what Cycles' layer() takes from its LUT):
+    the smooth Fresnel at the view angle."""
+    return fresnel_dielectric(o, cos_o, eta)
+
+
+@formula(outputs=("color", "fac"))
+def native_dielectric_top(o, cos_o: FLOAT, ior: FLOAT, outside_ior: FLOAT, roughness: FLOAT, reflection_tint: COLOR,
+                          coat_tint: COLOR, top_weight: FLOAT) -> (COLOR, FLOAT):
+    """A dielectric top as a Fresnel mix: (1 - fac) below + fac glossy(color). fac = topMix x the
+    top's albedo x its largest tint channel -- Cycles' layer() dims the base by the largest channel
+    too -- and the glossy lobe carries the tint's hue and the coats above."""
+    eta = relative_ior(o, ior, outside_ior)
+    t = o.clamp(reflection_tint, 0.0, 1.0)
+    m = o.let("m", o.max_channel(t))
+    fac = o.clamp(top_weight, 0.0, 1.0) * top_albedo(o, cos_o, eta, roughness) * m
+    return t / o.max(m, 1e-6) * coat_tint, fac
+
+
+@formula(outputs=("color", "eta"))
+def native_glass(o, ior: FLOAT, outside_ior: FLOAT, transmission_tint: COLOR, coat_tint: COLOR) -> (COLOR, FLOAT):
+    """A standalone dielectric as Blender's Glass BSDF: one colour for both lobes (the transmission
+    tint, and the coats above), the IOR relative to the medium above."""
+    return o.clamp(transmission_tint, 0.0, 1.0) * coat_tint, ior / o.max(outside_ior, 1e-4)
