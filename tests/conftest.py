@@ -7,9 +7,9 @@ import sys
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-ADDON = os.path.join(ROOT, "addon")
-if ADDON not in sys.path:
-    sys.path.insert(0, ADDON)
+for _folder in (os.path.join(ROOT, "addon"), os.path.join(ROOT, "lab")):
+    if _folder not in sys.path:
+        sys.path.insert(0, _folder)
 
 
 def pytest_collection_modifyitems(items):

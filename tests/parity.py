@@ -18,13 +18,14 @@ from lama_layers.core.physics.ops import FLOAT
 SIZE = 64  # pixels per row
 
 
-def _scene(bpy, width, height):
-    from lama_layers.blender import render
+def _scene(bpy, width, height, backend):
+    from lama_lab import render
 
     scene = bpy.context.scene
     for obj in list(scene.collection.all_objects):
         bpy.data.objects.remove(obj)
-    render.configure_cycles(scene, samples=1, resolution=(width, height), seed=0, bounces=0, film_filter=0.01)
+    render.configure(scene, backend=backend, samples=1, resolution=(width, height), seed=0, bounces=0,
+                     film_filter=0.01)
     scene.cycles.pixel_filter_type = "BOX"
     scene.cycles.filter_width = 0.01
     scene.world = bpy.data.worlds.new("black")
@@ -63,18 +64,20 @@ def _image(bpy, name, values, width, height):
     return img
 
 
-def evaluate(bpy, f, inputs, backend, osl, tmp_path):
+def evaluate(bpy, f, inputs, implementation, backend, tmp_path):
     """Render formula ``f`` on ``inputs`` (name -> array); returns {output name: array}.
 
-    ``backend`` is "nodes" (its node group) or "osl" (the generated header);
-    ``osl`` chooses Cycles' shading system (the node group renders in both).
+    ``implementation`` is "nodes" (its node group) or "osl" (the generated header's function);
+    ``backend`` is what renders it (``lama_lab.render.BACKENDS``: the node group renders in all).
     """
-    from lama_layers.blender import nodemath, osl as lama_osl, render
+    from lama_lab import render
+    from lama_layers.blender import nodemath
+    from lama_layers.blender import osl as lama_osl
 
     n = len(next(iter(inputs.values())))
     width = min(n, SIZE)
     height = math.ceil(n / width)
-    scene, obj = _scene(bpy, width, height)
+    scene, obj = _scene(bpy, width, height, backend)
     mat = bpy.data.materials.new(f"parity {f.name}")
     nt = mat.node_tree
     nt.nodes.clear()
@@ -93,7 +96,7 @@ def evaluate(bpy, f, inputs, backend, osl, tmp_path):
             socks.append(sep.outputs[0])
         else:
             socks.append(tex.outputs["Color"])
-    if backend == "nodes":
+    if implementation == "nodes":
         outs = nodemath.call_formula(nt, f, socks)
         outs = outs if f.multiple else (outs,)
     else:
@@ -105,14 +108,13 @@ def evaluate(bpy, f, inputs, backend, osl, tmp_path):
     emission.inputs["Strength"].default_value = 1.0
     nt.links.new(emission.outputs[0], out.inputs["Surface"])
     obj.data.materials.append(mat)
-    scene.cycles.shading_system = osl
     results = {}
     for (name, kind), sock in zip(f.outputs, outs, strict=True):
         for link in list(emission.inputs["Color"].links):
             nt.links.remove(link)
         nt.links.new(sock, emission.inputs["Color"])
-        path = os.path.join(str(tmp_path), f"{f.name}_{name}_{backend}_{int(osl)}.exr")
-        px, _ = render.render_exr(scene, path, require=None)
+        path = os.path.join(str(tmp_path), f"{f.name}_{name}_{implementation}_{backend}.exr")
+        px, _ = render.render_exr(scene, path)
         vals = px[::-1].reshape(-1, 4)[:n, :3].astype(np.float64)  # bottom row first, as the images
         results[name] = vals[:, 0] if kind == FLOAT else vals
     return results

@@ -12,3 +12,8 @@ WEIGHT_VS_NUMPY = 0.03      # base weight recovered from probes vs numpy (noise 
 CONVERT_IDENTICAL = 1e-6    # plain groups render the same tree: bit-identical up to float noise
 # furnace albedo vs the exact thin-layer integral: measured 0.0012 (Cycles LUT for the top, noise)
 LAYERED_ALBEDO_EXACT = 0.005
+# Parity of one formula across numpy (float64), node math and OSL (float32): float32 rounding of
+# values up to ~400 (an artistic IOR), relative to max(1, |value|).
+PARITY = 1e-5
+# EEVEE holds textures and the render result in half floats (11-bit mantissa): median error.
+PARITY_EEVEE = 2e-3

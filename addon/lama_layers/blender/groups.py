@@ -483,15 +483,16 @@ def _build_layer(tree, kind="layer"):
     top = _separate(b, gin.outputs["Top"], -1900, 600, "top")
     base = _separate(b, gin.outputs["Base"], -1900, -600, "base")
     mix, thickness = gin.outputs["Top Mix"], gin.outputs["Top Thickness"]
-    # The mode as two numbers: coating (Rough/Smooth Coating) and rough (Rough Coating). Auto is
-    # Lama's rule, computed from the base's metadata (constant once the material is compiled).
+    # The mode as two numbers (nodedefs.MODE_FLAGS): coating (Rough/Smooth Coating) and rough (Rough
+    # Coating). Auto is Lama's rule (nodedefs.auto_mode), computed from the base's metadata: constant once
+    # the material is compiled, so Blender keeps only the chosen mode's nodes.
     auto = b.node("ShaderNodeCombineXYZ", -1700, 200, label="Auto")
-    specular = b.math("SUBTRACT", 1.0, base.outputs["is_diffuse"], -1850, 200)
-    b.link(specular, auto.inputs[0])
-    b.link(specular, auto.inputs[1])
-    mode = _menu_switch(b, gin, nodedef.input("mode"), "VECTOR",
-                        {"AUTO": auto.outputs[0], "FRESNEL_BLEND": (0.0, 0.0, 0.0), "ROUGH_COATING": (1.0, 1.0, 0.0),
-                         "SMOOTH_COATING": (1.0, 0.0, 0.0)}, -1500, 200)
+    diffuse_flags, specular_flags = nd.MODE_FLAGS[nd.auto_mode(True)], nd.MODE_FLAGS[nd.auto_mode(False)]
+    for i in range(2):
+        b.link(b.formula(F.lerp, [specular_flags[i], diffuse_flags[i], base.outputs["is_diffuse"]], -1850, 200 - 100 * i),
+               auto.inputs[i])
+    flag_values = {mode_id: (*flags, 0.0) for mode_id, flags in nd.MODE_FLAGS.items()}
+    mode = _menu_switch(b, gin, nodedef.input("mode"), "VECTOR", {"AUTO": auto.outputs[0], **flag_values}, -1500, 200)
     flags = b.node("ShaderNodeSeparateXYZ", -1300, 200, label="coating, rough")
     b.links.new(mode, flags.inputs[0])
     coating, rough = flags.outputs[0], flags.outputs[1]

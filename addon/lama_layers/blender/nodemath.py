@@ -20,7 +20,7 @@ import bpy
 from ..core.physics import ops as phys
 from ..core.physics.ops import COLOR, FLOAT, VECTOR, is_const
 
-VERSION = 1  # bump when the emitted node structure changes (part of every formula group's stamp)
+VERSION = 2  # bump when the emitted node structure changes (part of every formula group's stamp)
 GROUP_PREFIX = ".lama_fn_"
 COLUMN = 180
 ROW = 150
@@ -161,8 +161,19 @@ class NodeOps:
         if is_const(x):
             return max(x, 0.0) ** 0.5
         if _vec(x):
-            return self._vmath("POWER", self._vmath("MAXIMUM", x, (0.0, 0.0, 0.0)), 0.5)
+            # per channel: Vector Math has no square root, and its POWER is an approximation under
+            # OSL (OSL's fast pow: ~1e-5 relative), where the Math node's SQRT is exact
+            return self._per_channel("SQRT", x)
         return self._math("SQRT", x)
+
+    def _per_channel(self, op, x, *extra):
+        sep, depth = self._node("ShaderNodeSeparateXYZ", [x])
+        self._set(sep.inputs[0], x)
+        chans = [self._math(op, NVal(self, sep.outputs[i], False, depth), *extra) for i in range(3)]
+        comb, cdepth = self._node("ShaderNodeCombineXYZ", chans)
+        for i, c in enumerate(chans):
+            self._set(comb.inputs[i], c)
+        return NVal(self, comb.outputs[0], True, cdepth)
 
     def pow(self, a, b):
         if is_const(a) and is_const(b):
@@ -178,14 +189,7 @@ class NodeOps:
 
     def log(self, x):
         if _vec(x):
-            sep, depth = self._node("ShaderNodeSeparateXYZ", [x])
-            self._set(sep.inputs[0], x)
-            chans = [self._math("LOGARITHM", NVal(self, sep.outputs[i], False, depth), 2.718281828459045)
-                     for i in range(3)]
-            comb, cdepth = self._node("ShaderNodeCombineXYZ", chans)
-            for i, c in enumerate(chans):
-                self._set(comb.inputs[i], c)
-            return NVal(self, comb.outputs[0], True, cdepth)
+            return self._per_channel("LOGARITHM", x, 2.718281828459045)
         return self._math("LOGARITHM", x, 2.718281828459045)
 
     def abs(self, x):

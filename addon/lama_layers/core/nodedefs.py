@@ -43,10 +43,12 @@ class Input:
     items: tuple = ()  # MENU entries
     page: str = "Main"
     in_spec: bool = True  # False: a socket only (link it in Blender), no spec key
+    aliases: tuple = ()  # (spelling, item id) a menu also accepts
 
     def item(self, value):
-        """The menu item whose id or label is ``value`` (case-insensitive), or None."""
+        """The menu item whose id or label is ``value`` (case-insensitive, or an alias), or None."""
         v = str(value).strip().lower().replace(" ", "_")
+        v = dict(self.aliases).get(v, v)
         for it in self.items:
             if v in (it.id.lower(), it.label.lower().replace(" ", "_")):
                 return it
@@ -99,6 +101,14 @@ MODES = (
     Item("SMOOTH_COATING", "Smooth Coating", "Rough Coating without roughening the base"),
 )
 MODE_IDS = tuple(m.id for m in MODES)
+# What a resolved mode does, as the layer's formulas take it: (coating, rough). Auto is Lama's rule,
+# AUTO_RULE, which the Lama Layer group computes from its base's is_diffuse.
+MODE_FLAGS = {"FRESNEL_BLEND": (0.0, 0.0), "ROUGH_COATING": (1.0, 1.0), "SMOOTH_COATING": (1.0, 0.0)}
+
+
+def auto_mode(base_is_diffuse):
+    """Lama's Auto rule: Fresnel Blend over a diffuse base, Rough Coating otherwise."""
+    return "FRESNEL_BLEND" if base_is_diffuse else "ROUGH_COATING"
 
 PRESETS = (Item("custom", "Custom", "Use the IOR and Extinction inputs"),) + tuple(
     Item(name, name.capitalize(), f"Measured n, k of {name} ({presets.SOURCES[name]})") for name in presets.CONDUCTORS)
@@ -138,7 +148,8 @@ CONDUCTOR = NodeDef(
         Input("fresnel_mode", "Fresnel Mode", MENU, "scientific", doc="How the Fresnel curve is given",
               lama="fresnelMode", items=FRESNEL_MODES),
         Input("preset", "Preset", MENU, "custom",
-              doc="Measured metal (Scientific mode); Custom uses the IOR and Extinction inputs", items=PRESETS),
+              doc="Measured metal (Scientific mode); Custom uses the IOR and Extinction inputs", items=PRESETS,
+              aliases=tuple(presets.ALIASES.items())),
         Input("ior", "IOR", VECTOR, GOLD_N, 0.0, 100.0,
               "Refractive index n per channel (R, G, B); with Preset Custom. Default gold", lama="IOR"),
         Input("extinction", "Extinction", VECTOR, GOLD_K, 0.0, 100.0,

@@ -5,6 +5,12 @@
 #ifndef LAMA_PHYSICS_H
 #define LAMA_PHYSICS_H
 
+// (1 - t) a + t b.
+float lama_lerp(float a, float b, float t)
+{
+    return mix(a, b, t);
+}
+
 // Lama/MaterialX roughness mapping: alpha = roughness^2, floored at 1e-6
 // (lama_conductor.mtlx, roughness_anisotropic_squared_clamped).
 float lama_alpha(float roughness)
@@ -16,8 +22,9 @@ float lama_alpha(float roughness)
 // IOR of a dielectric whose normal-incidence reflectance is f0 (the Artistic Fresnel mode).
 float lama_ior_from_reflectivity(float f0)
 {
-    float s = sqrt(clamp(f0, 0.0, 0.99));
-    return (1.0 + s) / (1.0 - s);
+    float f = clamp(f0, 0.0, 0.99);
+    float s = sqrt(f);
+    return ((1.0 + s) * (1.0 + s)) / (1.0 - f);
 }
 
 // Artistic conductor Fresnel (reflectivity, edge colour) -> complex IOR n + ik
@@ -28,9 +35,10 @@ void lama_artistic_ior(color reflectivity, color edge_color, output color n_out,
     color g = clamp(edge_color, 0.0, 1.0);
     color sr = sqrt(r);
     color n_min = (1.0 - r) / (1.0 + r);
-    color n_max = (1.0 + sr) / (1.0 - sr);
+    color n_max = ((1.0 + sr) * (1.0 + sr)) / (1.0 - r);
     color n = mix(n_max, n_min, g);
-    color k2 = ((((n + 1.0) * (n + 1.0)) * r) - ((n - 1.0) * (n - 1.0))) / (1.0 - r);
+    color d = n_max - n_min;
+    color k2 = (g * d) * (((1.0 - g) * d) + (((2.0 * sr) * (1.0 - r)) / (((1.0 + r) * (1.0 + sr)) * (1.0 + sr))));
     n_out = n;
     k_out = sqrt(max(k2, 0.0));
 }

@@ -14,6 +14,12 @@ from .ops import COLOR, FLOAT, VECTOR, formula
 ETA_EPS = 1e-4
 
 
+@formula
+def lerp(o, a: FLOAT, b: FLOAT, t: FLOAT) -> FLOAT:
+    """(1 - t) a + t b."""
+    return o.mix(a, b, t)
+
+
 # -- parameters as the nodes take them ----------------------------------------------------------
 
 
@@ -28,8 +34,9 @@ def alpha(o, roughness: FLOAT) -> FLOAT:
 @formula
 def ior_from_reflectivity(o, f0: FLOAT) -> FLOAT:
     """IOR of a dielectric whose normal-incidence reflectance is f0 (the Artistic Fresnel mode)."""
-    s = o.let("s", o.sqrt(o.clamp(f0, 0.0, 0.99)))
-    return (1.0 + s) / (1.0 - s)
+    f = o.let("f", o.clamp(f0, 0.0, 0.99))
+    s = o.let("s", o.sqrt(f))
+    return (1.0 + s) * (1.0 + s) / (1.0 - f)  # = (1 + s) / (1 - s), without the cancellation in 1 - s
 
 
 @formula(outputs=("n", "k"))
@@ -40,9 +47,14 @@ def artistic_ior(o, reflectivity: COLOR, edge_color: COLOR) -> (COLOR, COLOR):
     g = o.let("g", o.clamp(edge_color, 0.0, 1.0))
     sr = o.let("sr", o.sqrt(r))
     n_min = o.let("n_min", (1.0 - r) / (1.0 + r))
-    n_max = o.let("n_max", (1.0 + sr) / (1.0 - sr))
+    n_max = o.let("n_max", (1.0 + sr) * (1.0 + sr) / (1.0 - r))  # = (1 + sr) / (1 - sr), better conditioned
     n = o.let("n", o.mix(n_max, n_min, g))
-    k2 = o.let("k2", ((n + 1.0) * (n + 1.0) * r - (n - 1.0) * (n - 1.0)) / (1.0 - r))
+    # k^2 = ((n+1)^2 r - (n-1)^2) / (1 - r), rewritten as a sum of positive terms: both terms of the
+    # difference grow like 1/(1-r)^2 as r -> 1 and cancel at the ends of the edge-colour range. With
+    # D = n_max - n_min and n = n_min + (1 - g) D:  (n+1) sr - (n-1) = (1 - sr) g D  and
+    # (n+1) sr + (n-1) = (1 - g) D (1 + sr) + 2 sr (1 - r) / ((1 + r)(1 + sr)).
+    d = o.let("d", n_max - n_min)
+    k2 = o.let("k2", g * d * ((1.0 - g) * d + 2.0 * sr * (1.0 - r) / ((1.0 + r) * (1.0 + sr) * (1.0 + sr))))
     return n, o.sqrt(o.max(k2, 0.0))
 
 

@@ -1,0 +1,47 @@
+"""The numpy reference: the formulas evaluated on numpy arrays, with the layer's mode resolved.
+
+``evaluate(formula, **inputs)`` runs any formula; the helpers below compose
+them as a Lama Layer does (``blender.groups._build_layer``), so tests and the
+lab ask "what weight does Rough Coating put on this base" in one call.
+"""
+
+import numpy as np
+
+from .. import nodedefs
+from . import formulas as F
+from .ops import evaluate
+
+__all__ = ["F", "evaluate", "mode_flags", "base_situation", "base_weight"]
+
+
+def mode_flags(mode, base_is_diffuse=False):
+    """(coating, rough) of a mode; AUTO by Lama's rule."""
+    if mode == "AUTO":
+        mode = nodedefs.auto_mode(base_is_diffuse)
+    return nodedefs.MODE_FLAGS[mode]
+
+
+def base_situation(mode, *, outside_ior=1.0, roughness_floor=0.0, view_eta=1.0, coated=0.0, top_ior=1.5,
+                   top_roughness=0.0, top_mix=1.0, base_is_diffuse=False):
+    """(outside_ior, roughness_floor, view_eta, coated) a layer in ``mode`` evaluates its base with."""
+    c, r = mode_flags(mode, base_is_diffuse)
+    ior, floor, eta, _normal, coat = evaluate(
+        F.base_situation, coating=c, rough=r, top_mix=top_mix, outside_ior=outside_ior, roughness_floor=roughness_floor,
+        view_eta=view_eta, above_normal=(0.0, 0.0, 0.0), coated=coated, top_ior=top_ior, top_roughness=top_roughness,
+        top_normal=(0.0, 0.0, 0.0))
+    return float(ior), float(floor), float(eta), float(coat)
+
+
+def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorption_color=(1, 1, 1),
+                absorption_radius=1.0, top_thickness=0.0, base_roughness=0.0, base_is_diffuse=False,
+                base_albedo=(0, 0, 0), top_roughness=0.0, roughness_floor=0.0):
+    """The colour a layer in ``mode`` puts on its base, per view cosine; shape (..., 3)."""
+    c, _r = mode_flags(mode, base_is_diffuse)
+    _ior, floor, _eta, _coat = base_situation(mode, outside_ior=outside_ior, roughness_floor=roughness_floor,
+                                              top_ior=top_ior, top_roughness=top_roughness, top_mix=top_mix,
+                                              base_is_diffuse=base_is_diffuse)
+    cos_o = np.asarray(cos_o, float)
+    return evaluate(F.base_weight, cos_o=cos_o, coating=c, top_mix=top_mix, top_ior=top_ior, outside_ior=outside_ior,
+                    absorption_color=absorption_color, absorption_radius=absorption_radius, thickness=top_thickness,
+                    base_roughness=base_roughness, base_floor=floor, base_is_diffuse=float(base_is_diffuse),
+                    base_albedo=base_albedo)
