@@ -19,7 +19,7 @@ import os
 import sys
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(REPO, "addon"))
+sys.path[:0] = [os.path.join(REPO, "addon"), os.path.join(REPO, "lab")]
 try:
     import flip_evaluator  # noqa: F401 - FLIP metric; in the venv, not in Blender's own Python
 except ImportError:
@@ -49,7 +49,7 @@ def _list(text):
 
 
 def parse_args(argv):
-    from lama_layers.core import comparison as cmp
+    from lama_lab import comparison as cmp
 
     p = argparse.ArgumentParser(prog="comparison_set.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default=os.path.join(REPO, "out", "comparison"),
@@ -95,7 +95,7 @@ def main(argv):
 
     args, settings = parse_args(script_argv(argv))
     lama_layers.register()
-    from lama_layers.blender import comparison
+    from lama_lab import comparison_run as comparison
 
     out = os.path.abspath(args.out)
     cache_dir = None if args.no_cache else os.path.abspath(args.cache_dir)

@@ -88,8 +88,8 @@ def main(argv=None):
         parser.error("--material needs --blend")
 
     # bpy is imported only now, so --help and option errors answer at once.
-    sys.path.insert(0, os.path.join(REPO, "addon"))
-    from lama_layers.blender import lookdev, render
+    sys.path[:0] = [os.path.join(REPO, "addon"), os.path.join(REPO, "lab")]
+    from lama_lab import lookdev
     from lama_layers.core.specs import SpecError
 
     try:
@@ -114,9 +114,6 @@ def main(argv=None):
         summary = lookdev.run(jobs, args.out, settings, log=lambda line: print(line, flush=True))
     except (SpecError, lookdev.InputError) as e:
         print(f"turntable: error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except render.OSLUnavailable as e:
-        print(f"turntable: error: OSL unavailable: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except lookdev.RenderFailed as e:
         print(f"turntable: render failed: {e}", file=sys.stderr)

@@ -1,9 +1,14 @@
-"""The Lama Layer's four modes: identities, energy, extremes, and the numpy reference."""
+"""The Lama Layer's four modes: identities, energy, extremes, and the numpy reference.
+
+The identities and energy bounds hold for both implementations: the exact OSL one (Cycles with OSL)
+and the native one (Cycles SVM here; every GPU and EEVEE render the same nodes).
+"""
 
 import numpy as np
 import pytest
 
-from lama_layers.core import presets, reference, specs
+from lama_layers.core import presets, specs
+from lama_layers.core.physics import reference
 
 from . import tolerances as tol
 
@@ -14,22 +19,26 @@ WHITE = specs.Diffuse(color=(1.0, 1.0, 1.0))
 BLACK = specs.Diffuse(color=(0.0, 0.0, 0.0))
 
 
+BACKENDS = ("osl", "svm")
+
+
 @pytest.fixture
 def furnace(scene, tmp_exr):
     """Render a spec (or material) in the white furnace; returns RGB pixels."""
+    from lama_lab import probe
     from lama_layers import api
-    from lama_layers.blender import probe
 
-    def run(spec, kind="furnace", samples=16, outside_ior=1.0, resolution=RES):
+    def run(spec, kind="furnace", samples=16, outside_ior=1.0, resolution=RES, backend="osl"):
         mat = spec if not isinstance(spec, specs.SPEC_TYPES) else api.build_material("m", spec, outside_ior)
-        px, _ = probe.render_material(scene, mat, tmp_exr(), kind=kind, resolution=resolution, samples=samples)
+        px, _ = probe.render_material(scene, mat, tmp_exr(), kind=kind, resolution=resolution, samples=samples,
+                                      backend=backend)
         return px
 
     return run
 
 
 def _inside():
-    from lama_layers.blender import probe
+    from lama_lab import probe
 
     return probe.inside(RES)
 
@@ -45,9 +54,10 @@ def _stack(mode):
     return specs.Layer(top=specs.Dielectric(ior=1.5, roughness=0.05), base=inner, mode=mode)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("stack", [False, True], ids=["one-level", "three-level"])
-def test_01_lossless_furnace(furnace, mode, stack):
+def test_01_lossless_furnace(furnace, mode, stack, backend):
     """A lossless coat over a white diffuse in a white world.
 
     Energy: <= 1 + noise. Bound below: physically exactly 1 (nothing absorbs);
@@ -56,28 +66,30 @@ def test_01_lossless_furnace(furnace, mode, stack):
     Cycles' own approximations (its albedo LUT for the top, grey layering).
     """
     spec = _stack(mode) if stack else specs.Layer(top=specs.Dielectric(ior=1.5, roughness=0.2), base=WHITE, mode=mode)
-    px = furnace(spec)
+    px = furnace(spec, backend=backend)
     assert np.isfinite(px).all()
     mean = px[_inside()].mean()
     assert mean <= tol.FURNACE_MAX
     assert mean >= tol.FURNACE_LOSSLESS_MIN
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("mode", MODES)
-def test_02_top_mix_zero_is_the_base(furnace, mode):
+def test_02_top_mix_zero_is_the_base(furnace, mode, backend):
     base = specs.Conductor(preset="gold", roughness=0.3)
     top = specs.Dielectric(ior=2.0, roughness=0.6, absorption_color=(0.2, 0.9, 0.2))
-    layered = furnace(specs.Layer(top=top, base=base, mode=mode, top_mix=0.0, top_thickness=3.0))
-    assert _rmse(layered, furnace(base)) < tol.SAME_IMAGE_RMSE
+    layered = furnace(specs.Layer(top=top, base=base, mode=mode, top_mix=0.0, top_thickness=3.0), backend=backend)
+    assert _rmse(layered, furnace(base, backend=backend)) < tol.SAME_IMAGE_RMSE
 
 
-@pytest.mark.parametrize("mode", ["FRESNEL_BLEND", "SMOOTH_COATING"])
-def test_03_invisible_top_is_the_base(furnace, mode):
-    """A top of IOR 1, no absorption, roughness 0 is no interface at all."""
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("mode", MODES)
+def test_03_invisible_top_is_the_base(furnace, mode, backend):
+    """A top of IOR 1 and no absorption is no interface at all -- rough or not (OpenPBR #239)."""
     base = specs.Conductor(preset="copper", roughness=0.25)
-    top = specs.Dielectric(ior=1.0, roughness=0.0)
-    layered = furnace(specs.Layer(top=top, base=base, mode=mode, top_thickness=2.0))
-    assert _rmse(layered, furnace(base)) < tol.SAME_IMAGE_RMSE
+    top = specs.Dielectric(ior=1.0, roughness=0.7)
+    layered = furnace(specs.Layer(top=top, base=base, mode=mode, top_thickness=2.0), backend=backend)
+    assert _rmse(layered, furnace(base, backend=backend)) < tol.SAME_IMAGE_RMSE
 
 
 def test_04_thickness_darkens_and_tints_monotonically(furnace):
@@ -137,22 +149,24 @@ EXTREMES = [
 ]
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("mode", ["FRESNEL_BLEND", "ROUGH_COATING", "SMOOTH_COATING"])
 @pytest.mark.parametrize("extreme", EXTREMES, ids=lambda e: ",".join(f"{k}={v}" for k, v in e.items()))
-def test_07_extremes_render_clean(furnace, mode, extreme):
+def test_07_extremes_render_clean(furnace, mode, extreme, backend):
     """Silhouette pixels are grazing: the furnace covers cos_o from 1 down to ~0."""
     e = dict(extreme)
     thickness = e.pop("thickness", 1.0)
     top = specs.Dielectric(**{"ior": 1.5, "roughness": 0.3, **e})
     for base in (specs.Conductor(preset="gold", roughness=e.get("roughness", 0.2)), WHITE):
-        px = furnace(specs.Layer(top=top, base=base, mode=mode, top_thickness=thickness), samples=8)
+        px = furnace(specs.Layer(top=top, base=base, mode=mode, top_thickness=thickness), samples=8, backend=backend)
         assert np.isfinite(px).all() and (px >= 0).all()
         assert px[_inside()].mean() <= tol.FURNACE_MAX
 
 
 def _measured_weight(furnace, layer, base_under):
-    """w = (R - E_top) / ((1 - E_top) E_base) from three furnace renders (see reference module)."""
-    from lama_layers.blender import probe
+    """w = (R - E_top) / ((1 - E_top) E_base) from three furnace renders: E_top (the top over black) comes
+    from Cycles' own albedo estimate in layer(), the weight on the base is ours."""
+    from lama_lab import probe
 
     e_top = furnace(specs.Layer(top=layer.top, base=BLACK, mode="FRESNEL_BLEND"))
     full = furnace(layer)
@@ -180,31 +194,38 @@ def test_09_coating_weight_matches_numpy_over_gold(furnace):
     layer = specs.Layer(top=top, base=gold, mode="SMOOTH_COATING", top_thickness=1.0)
     cos, w = _measured_weight(furnace, layer, base_under=1.8)
     n, k = (np.array(v) for v in presets.conductor("gold"))
-    f0 = ((n - 1) ** 2 + k**2) / ((n + 1) ** 2 + k**2)  # the bundle's albedo estimate (trees._conductor_albedo)
+    f0 = reference.evaluate(reference.F.conductor_albedo, n=n, k=k, tint=(1, 1, 1))  # the bundle's albedo estimate
     expect = reference.base_weight("SMOOTH_COATING", cos, top_ior=1.8, absorption_color=top.absorption_color,
                                    top_thickness=1.0, base_roughness=0.3, base_albedo=f0)
     # the gold's Fresnel taken at the refracted angle (its lobe also widens by eta; energy-neutral with multi_ggx)
-    expect = expect * reference.lama_seen_fresnel_conductor(cos, 1.8, n / 1.8, k / 1.8)
+    expect = expect * reference.evaluate(reference.F.seen_fresnel_conductor, cos_o=cos, view_eta=np.full(cos.shape, 1.8),
+                                         n=n / 1.8, k=k / 1.8)
     assert np.abs(w.mean(0) - expect.mean(0)).max() < tol.WEIGHT_VS_NUMPY
 
 
-def test_10_same_node_feeds_two_layers_and_a_layer_can_be_a_top(blender, scene, tmp_exr):
-    from lama_layers.blender import probe
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_10_same_node_feeds_two_layers_and_a_layer_can_be_a_top(blender, scene, tmp_exr, backend):
+    from lama_lab import probe
+    from lama_layers.blender import groups
 
     mat = blender.data.materials.new("shared")
     tree = mat.node_tree
     tree.nodes.clear()
     out = tree.nodes.new("ShaderNodeOutputMaterial")
-    coat = tree.nodes.new("ShaderNodeLamaDielectric")
-    gold = tree.nodes.new("ShaderNodeLamaConductor")
-    inner = tree.nodes.new("ShaderNodeLamaLayer")   # coat over gold
-    outer = tree.nodes.new("ShaderNodeLamaLayer")   # (coat over gold) as a top, over the same coat... over gold
+
+    def lama(kind):
+        node = tree.nodes.new("ShaderNodeGroup")
+        node.node_tree = groups.get_group(kind)
+        return node
+
+    coat, gold, inner, outer = lama("dielectric"), lama("conductor"), lama("layer"), lama("layer")
+    # inner: coat over gold; outer: (coat over gold) as a top over the same gold
     for layer, top, base in ((inner, coat, gold), (outer, inner, gold)):
         tree.links.new(top.outputs["Lama"], layer.inputs["Top"])
         tree.links.new(base.outputs["Lama"], layer.inputs["Base"])
-        layer.mode = "ROUGH_COATING"
+        layer.inputs["Mode"].default_value = "Rough Coating"
     tree.links.new(outer.outputs["BSDF"], out.inputs["Surface"])
-    px, _ = probe.render_material(scene, mat, tmp_exr(), resolution=RES, samples=8)
+    px, _ = probe.render_material(scene, mat, tmp_exr(), resolution=RES, samples=8, backend=backend)
     assert np.isfinite(px).all()
     assert 0.05 < px[_inside()].mean() <= tol.FURNACE_MAX
 
@@ -212,18 +233,19 @@ def test_10_same_node_feeds_two_layers_and_a_layer_can_be_a_top(blender, scene, 
 @pytest.mark.parametrize("depth", [1.0, 3.2])
 def test_11_smooth_coat_over_diffuse_against_the_exact_layered_albedo(furnace, depth):
     """Weidlich & Wilkie's thickness sweep in the furnace: a red absorbing smooth coat over
-    a Lambertian, against the all-bounce thin-layer integral (reference.coated_lambert_albedo).
+    a Lambertian, against the all-bounce thin-layer integral (lama_lab.exact.coated_lambert_albedo).
 
     Our coatings reduce to that integral except for the top's albedo, which Cycles takes from
     its LUT (measured difference 0.0012); Fresnel Blend, which ignores absorption, is far off.
     """
-    from lama_layers.blender import probe
+    from lama_lab import exact as truth
+    from lama_lab import probe
 
     coat = specs.Dielectric(ior=1.5, roughness=0.0, absorption_color=(0.9, 0.3, 0.2))
     base = specs.Diffuse(color=(0.8, 0.8, 0.8))
     cos = probe.cos_view(RES)
     m = _inside()
-    exact = reference.coated_lambert_albedo(cos[m], 1.5, 0.8, coat.absorption_color, depth)
+    exact = truth.coated_lambert_albedo(cos[m], 1.5, 0.8, coat.absorption_color, depth)
     err = {}
     for mode in ("SMOOTH_COATING", "ROUGH_COATING", "FRESNEL_BLEND"):
         px = furnace(specs.Layer(top=coat, base=base, mode=mode, top_thickness=depth))

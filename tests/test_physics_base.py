@@ -11,10 +11,10 @@ pytestmark = pytest.mark.render
 RES = 32
 
 
-def _render(scene, mat, tmp_exr, samples=16):
-    from lama_layers.blender import probe
+def _render(scene, mat, tmp_exr, samples=16, backend="osl"):
+    from lama_lab import probe
 
-    px, _ = probe.render_material(scene, mat, tmp_exr(), resolution=RES, samples=samples)
+    px, _ = probe.render_material(scene, mat, tmp_exr(), resolution=RES, samples=samples, backend=backend)
     return px
 
 
@@ -28,13 +28,14 @@ def _native(bpy, build):
 
 
 def _inside():
-    from lama_layers.blender import probe
+    from lama_lab import probe
 
     return probe.inside(RES)
 
 
+@pytest.mark.parametrize("backend", ["osl", "svm"])
 @pytest.mark.parametrize("preset", ["gold", "aluminium"])
-def test_01_conductor_matches_metallic_bsdf(scene, blender, tmp_exr, preset):
+def test_01_conductor_matches_metallic_bsdf(scene, blender, tmp_exr, preset, backend):
     from lama_layers import api
 
     n, k = presets.conductor(preset)
@@ -48,13 +49,15 @@ def test_01_conductor_matches_metallic_bsdf(scene, blender, tmp_exr, preset):
         m.inputs["Roughness"].default_value = 0.3
         return m.outputs[0]
 
-    ours = _render(scene, api.build_material("lama", specs.Conductor(preset=preset, roughness=0.3)), tmp_exr)
-    theirs = _render(scene, _native(blender, metallic), tmp_exr)
+    ours = _render(scene, api.build_material("lama", specs.Conductor(preset=preset, roughness=0.3)), tmp_exr,
+                   backend=backend)
+    theirs = _render(scene, _native(blender, metallic), tmp_exr, backend=backend)
     m = _inside()
     assert np.sqrt(np.mean((ours[m] - theirs[m]) ** 2)) < tol.CONDUCTOR_VS_METALLIC
 
 
-def test_02_diffuse_roughness_zero_is_lambert(scene, blender, tmp_exr):
+@pytest.mark.parametrize("backend", ["osl", "svm"])
+def test_02_diffuse_roughness_zero_is_lambert(scene, blender, tmp_exr, backend):
     from lama_layers import api
 
     def diffuse(tree):
@@ -63,41 +66,46 @@ def test_02_diffuse_roughness_zero_is_lambert(scene, blender, tmp_exr):
         d.inputs["Roughness"].default_value = 0.0
         return d.outputs[0]
 
-    ours = _render(scene, api.build_material("lama", specs.Diffuse(color=(0.5, 0.3, 0.1))), tmp_exr)
-    theirs = _render(scene, _native(blender, diffuse), tmp_exr)
+    ours = _render(scene, api.build_material("lama", specs.Diffuse(color=(0.5, 0.3, 0.1))), tmp_exr, backend=backend)
+    theirs = _render(scene, _native(blender, diffuse), tmp_exr, backend=backend)
     m = _inside()
     assert np.sqrt(np.mean((ours[m] - theirs[m]) ** 2)) < tol.DIFFUSE_VS_LAMBERT
 
 
-def test_03_white_diffuse_furnace_is_one(scene, tmp_exr):
+@pytest.mark.parametrize("backend", ["osl", "svm"])
+def test_03_white_diffuse_furnace_is_one(scene, tmp_exr, backend):
     from lama_layers import api
 
     for rough in (0.0, 1.0):
-        px = _render(scene, api.build_material("w", specs.Diffuse(color=(1, 1, 1), roughness=rough)), tmp_exr)
+        px = _render(scene, api.build_material("w", specs.Diffuse(color=(1, 1, 1), roughness=rough)), tmp_exr,
+                     backend=backend)
         assert px[_inside()].mean() == pytest.approx(1.0, abs=0.01)
 
 
-def test_04_dielectric_under_its_own_ior_reflects_nothing(scene, tmp_exr):
+@pytest.mark.parametrize("backend", ["osl", "svm"])
+def test_04_dielectric_under_its_own_ior_reflects_nothing(scene, tmp_exr, backend):
     """outside_ior = base IOR: relative IOR 1, no interface, no reflection."""
     from lama_layers import api
 
     # A reflection-only view: the dielectric evaluated as a top over black.
     layer = specs.Layer(top=specs.Dielectric(ior=1.4, roughness=0.0),
                         base=specs.Diffuse(color=(0, 0, 0)), mode="FRESNEL_BLEND")
-    alone = _render(scene, api.build_material("air", layer), tmp_exr)[_inside()].mean()
-    under = _render(scene, api.build_material("under", layer, outside_ior=1.4), tmp_exr)[_inside()].mean()
+    alone = _render(scene, api.build_material("air", layer), tmp_exr, backend=backend)[_inside()].mean()
+    under = _render(scene, api.build_material("under", layer, outside_ior=1.4), tmp_exr,
+                    backend=backend)[_inside()].mean()
     assert alone > 0.05  # a bare dielectric reflects (F0 = 0.028 at normal, 1 at grazing)
     assert under == pytest.approx(0.0, abs=1e-4)
 
 
-def test_05_conductor_relative_ior_divides_n_and_k(scene, tmp_exr):
+@pytest.mark.parametrize("backend", ["osl", "svm"])
+def test_05_conductor_relative_ior_divides_n_and_k(scene, tmp_exr, backend):
     """Under water (1.33) gold reflects less at normal incidence: F0(n/1.33, k/1.33) < F0(n, k)."""
+    from lama_lab import probe
     from lama_layers import api
-    from lama_layers.blender import probe
 
     gold = specs.Conductor(preset="gold", roughness=0.05)
-    air = _render(scene, api.build_material("air", gold), tmp_exr)
-    water = _render(scene, api.build_material("water", gold, outside_ior=1.33), tmp_exr)
+    air = _render(scene, api.build_material("air", gold), tmp_exr, backend=backend)
+    water = _render(scene, api.build_material("water", gold, outside_ior=1.33), tmp_exr, backend=backend)
     centre = probe.cos_view(RES) > 0.9
     n, k = (np.array(v) for v in presets.conductor("gold"))
     f0 = lambda n, k: ((n - 1) ** 2 + k**2) / ((n + 1) ** 2 + k**2)  # noqa: E731
@@ -109,8 +117,8 @@ def test_05_conductor_relative_ior_divides_n_and_k(scene, tmp_exr):
 def test_06_standalone_dielectric_absorbs_its_colour_at_its_radius(scene, blender, tmp_exr):
     """A unit cube of IOR 1 (no refraction, no Fresnel) seen through against a white world:
     one absorptionRadius of travel leaves exactly absorptionColor."""
+    from lama_lab import probe, render
     from lama_layers import api
-    from lama_layers.blender import probe, render
 
     colour = (0.5, 0.25, 0.8)
     mat = api.build_material("glass", specs.Dielectric(ior=1.0, roughness=0.0, absorption_color=colour,

@@ -172,7 +172,7 @@ def test_05_eevee_node_math_equals_numpy_to_half_float(blender, tmp_path):
     formulas whose outputs are smooth in their inputs (no selects near the grid's values)."""
     failures = []
     for f in (F.transmittance, F.refracted_cos, F.coating_weight, F.base_weight, F.seen_alpha, F.alpha):
-        inputs = {k: v.astype(np.float16).astype(np.float64) for k, v in grid(f).items()}
+        inputs = {k: np.clip(v, -6e4, 6e4).astype(np.float16).astype(np.float64) for k, v in grid(f).items()}
         want = _reference(f, inputs)
         got = parity.evaluate(blender, f, inputs, "nodes", "eevee", tmp_path)
         for name in want:

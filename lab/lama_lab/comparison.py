@@ -37,8 +37,8 @@ import math
 import time
 from dataclasses import dataclass
 
-from . import specs
-from .specs import Bump, Conductor, Dielectric, Diffuse, Layer, SpecError
+from lama_layers.core import specs
+from lama_layers.core.specs import Bump, Conductor, Dielectric, Diffuse, Layer, SpecError
 
 SETS = ("ior", "thickness", "rough_coat", "bumpy_base", "surface_types")
 LAYER_MODES = ("FRESNEL_BLEND", "ROUGH_COATING", "SMOOTH_COATING", "AUTO")
@@ -354,7 +354,7 @@ def _principled_base(spec, path):
         if spec.fresnel_mode == "artistic":
             base, tint = spec.reflectivity, spec.edge_color
         else:
-            base, tint = conductor_principled_colors(spec.ior, spec.extinction)
+            base, tint = conductor_principled_colors(*spec.nk)
         base = tuple(b * t for b, t in zip(base, spec.tint, strict=True))
         return {"Base Color": base, "Metallic": 1.0, "Specular Tint": tint,
                 "Roughness": spec.roughness}, {"Normal": spec.bump}

@@ -46,10 +46,11 @@ import traceback
 import bpy
 import numpy as np
 
-from .. import api
-from ..core import comparison as cmp
-from ..core import metrics, sheets, specs
-from . import render
+from lama_layers import api
+from lama_layers.core import specs
+
+from . import comparison as cmp
+from . import metrics, render, sheets
 
 STAGE_VERSION = 4
 # Shell thickness relative to the sphere radius. The Lama renders use a sphere
@@ -128,7 +129,7 @@ class Stage:
             previous = self.obj.material_slots[0].material
             self.obj.material_slots[0].material = mat
             try:
-                render.configure_cycles(self.scene, samples=4, resolution=(resolution, resolution), seed=0,
+                render.configure(self.scene, samples=4, resolution=(resolution, resolution), seed=0,
                                         bounces=1, transparent=True)
                 px, _ = render.render_exr(self.scene, os.path.join(_tmpdir(), "mask.exr"))
             finally:
@@ -251,7 +252,7 @@ def build_stage(fresh=True):
     scene.collection.objects.link(key)
 
     build_world(scene)
-    render.configure_cycles(scene)
+    render.configure(scene)
     return Stage(scene)
 
 
@@ -263,7 +264,7 @@ def save_stage(stage, path):
     for o in [stage.base, *stage.shells]:
         o.hide_viewport = True
     # Saved with settings for a look in the viewport or an F12 render, not the run's tiny ones.
-    render.configure_cycles(stage.scene, samples=128, resolution=(512, 512), bounces=STAGE_SAVE_BOUNCES)
+    render.configure(stage.scene, samples=128, resolution=(512, 512), bounces=STAGE_SAVE_BOUNCES)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(path), copy=True, compress=True)
     for o in [stage.base, *stage.shells]:
@@ -539,7 +540,7 @@ class TruthCache:
 
 
 def configure(stage, samples, seed, bounces, resolution):
-    render.configure_cycles(stage.scene, samples=samples, resolution=(resolution, resolution), seed=seed,
+    render.configure(stage.scene, samples=samples, resolution=(resolution, resolution), seed=seed,
                             bounces=bounces)
 
 

@@ -43,9 +43,9 @@ import numpy as np
 import bmesh
 from mathutils import Vector
 
-from ..core import sheets
-from ..core import specs as specs_mod
-from . import render
+from lama_layers.core import specs as specs_mod
+
+from . import images, render, sheets
 
 STAGE_NAME = "lama_lookdev"
 PASSES = ("object", "light")
@@ -468,7 +468,7 @@ class Job:
     def material(self):
         """The Blender material (built from the spec, or appended from the .blend)."""
         if self.spec is not None:
-            from .. import api
+            from lama_layers import api
 
             return api.build_material(self.label, self.spec)
         with bpy.data.libraries.load(self.blend, link=False) as (_src, dst):
@@ -734,20 +734,10 @@ def _clock(seconds):
 def new_scene(settings):
     """An empty scene with the project's pinned Cycles settings (render.configure_cycles)."""
     scene = bpy.data.scenes.new(STAGE_NAME)
-    render.configure_cycles(scene, samples=settings.samples, resolution=settings.resolution,
-                            seed=settings.seed, bounces=settings.bounces)
+    render.configure(scene, samples=settings.samples, resolution=settings.resolution, seed=settings.seed,
+                     bounces=settings.bounces)
     scene.cycles.sample_clamp_indirect = settings.clamp_indirect
-    check_osl(scene)
     return scene
-
-
-def check_osl(scene):
-    """Raise ``render.OSLUnavailable`` with what to do when this Blender cannot render Lama nodes."""
-    if not bpy.app.build_options.cycles_osl:
-        raise render.OSLUnavailable(
-            "this Blender build has no Open Shading Language support; Lama nodes need it -- "
-            "use an official Blender 5.0+ build or the bpy wheel from PyPI")
-    render.require_osl(scene)
 
 
 def render_pass(stage, job, out_dir, settings, pass_name="object", log=print):
@@ -779,9 +769,7 @@ def render_pass(stage, job, out_dir, settings, pass_name="object", log=print):
             bad = int(np.count_nonzero(~np.isfinite(pixels)))
             if bad:
                 log(f"{tag} frame {frame}: WARNING {bad} non-finite pixel values (NaN/inf) in the render")
-            part = paths.png(frame)[:-4] + ".part.png"
-            render.write_png(np.nan_to_num(pixels, nan=0.0, posinf=1.0, neginf=0.0), part)
-            os.replace(part, paths.png(frame))
+            images.write_linear_png(np.nan_to_num(pixels, nan=0.0, posinf=1.0, neginf=0.0), paths.png(frame))
             log(f"{tag} frame {frame}/{settings.frames} rendered in {seconds:.1f} s | {progress.tick()}")
     return len(todo)
 
@@ -921,8 +909,11 @@ def pick_frames(frames, count):
 
 
 def read_png(path):
-    """Display-encoded RGBA float pixels of an 8-bit image, top row first (bpy returns byte images raw)."""
-    return render.read_exr(path)
+    """Display-encoded RGBA float pixels of an 8-bit image, top row first."""
+    px = images.read(path)
+    if px.shape[2] == 3:
+        px = np.concatenate([px, np.ones(px.shape[:2] + (1,), np.float32)], axis=2)
+    return px
 
 
 def write_contact_sheet(path, title, rows, columns=4, thumb=320):
@@ -959,10 +950,7 @@ def write_contact_sheet(path, title, rows, columns=4, thumb=320):
             sheet[y0:y0 + h, x0:x0 + w] = img
         y += g * (h + gap)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    part = path[:-4] + ".part.png"
-    # write_png expects linear values; these are display-encoded already.
-    render.write_png(srgb_to_linear(sheet), part)
-    os.replace(part, path)
+    images.write_png(sheet, path)  # display-encoded already
     return path
 
 
@@ -999,10 +987,3 @@ def _shrink(img, max_width):
         return img
     h, w = (img.shape[0] // factor) * factor, (img.shape[1] // factor) * factor
     return img[:h, :w].reshape(h // factor, factor, w // factor, factor, 4).mean(axis=(1, 3))
-
-
-def srgb_to_linear(x):
-    x = np.asarray(x, dtype=np.float32)
-    out = np.where(x <= 0.04045, x / 12.92, np.power((x + 0.055) / 1.055, 2.4)).astype(np.float32)
-    out[..., 3:] = x[..., 3:]
-    return out

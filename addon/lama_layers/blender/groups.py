@@ -506,7 +506,8 @@ def _build_layer(tree, kind="layer"):
         ior, floor, view_eta, above, coated = b.formula(
             F.base_situation, [coating, rough, mix, s["outside_ior"], s["roughness_floor"], s["view_eta"],
                                s["above_normal"], s["coated"], top.outputs["ior"], top.outputs["roughness"],
-                               top.outputs["normal"]], -700, y + 200, label="base situation")
+                               top.outputs["normal"], top.outputs["absorption_color"],
+                               top.outputs["absorption_radius"], thickness], -700, y + 200, label="base situation")
         ng, incoming = _view(b, cin, -900, y - 300)
         cos_o = _cos_view(b, ng, incoming, -700, y - 300)
         weight = b.formula(F.base_weight, [cos_o, coating, mix, top.outputs["ior"], s["outside_ior"],

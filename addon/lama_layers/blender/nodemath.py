@@ -262,13 +262,22 @@ class NodeOps:
     def rgb(self, r, g, b):
         return (float(r), float(g), float(b))
 
+    def _channels(self, c):
+        sep, depth = self._node("ShaderNodeSeparateXYZ", [c])
+        self._set(sep.inputs[0], c)
+        return [NVal(self, sep.outputs[i], False, depth) for i in range(3)]
+
     def max_channel(self, c):
         if _is_vec_const(c):
             return max(c)
-        sep, depth = self._node("ShaderNodeSeparateXYZ", [c])
-        self._set(sep.inputs[0], c)
-        ch = [NVal(self, sep.outputs[i], False, depth) for i in range(3)]
+        ch = self._channels(c)
         return self.max(ch[0], self.max(ch[1], ch[2]))
+
+    def min_channel(self, c):
+        if _is_vec_const(c):
+            return min(c)
+        ch = self._channels(c)
+        return self.min(ch[0], self.min(ch[1], ch[2]))
 
     def channel_sum(self, c):
         if _is_vec_const(c):

@@ -41,7 +41,7 @@ class Input:
     doc: str = ""
     lama: str = ""  # the Lama / MaterialX parameter name
     items: tuple = ()  # MENU entries
-    page: str = "Main"
+    page: str = "Main"  # other pages are panels, after the Main inputs (Blender's interface order)
     in_spec: bool = True  # False: a socket only (link it in Blender), no spec key
     aliases: tuple = ()  # (spelling, item id) a menu also accepts
 
@@ -180,13 +180,13 @@ DIELECTRIC = NodeDef(
         Input("reflectivity", "Reflectivity", FLOAT, 0.04, 0.0, 0.99,
               "Artistic mode: reflectance at normal incidence (0.04 is IOR 1.5)", lama="reflectivity"),
         _roughness(0.1),
+        _normal(),
         Input("absorption_color", "Absorption Color", COLOR, (1.0, 1.0, 1.0), 0.0, 1.0,
               "Interior transmittance reached after Absorption Radius; the coat's colour when used as a top",
               lama="absorptionColor", page="Interior"),
         Input("absorption_radius", "Absorption Radius", FLOAT, 1.0, 1e-6, 1e6,
               "Distance (world units) at which the Absorption Color is reached", lama="absorptionRadius",
               page="Interior"),
-        _normal(),
     ),
     outputs=(LAMA_OUTPUT, BSDF_OUTPUT,
              Output("Volume", SHADER, "Interior absorption: connect to the Material Output's Volume when standalone")),

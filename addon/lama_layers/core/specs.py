@@ -102,7 +102,8 @@ class _Spec:
     def __post_init__(self):
         self.validate(self.NODEDEF.kind)
 
-    def validate(self, path):
+    def validate(self, path=None):
+        path = path or self.NODEDEF.kind
         for inp in self.NODEDEF.spec_inputs:
             value = getattr(self, inp.key)
             if value is None and inp.key in self.OPTIONAL:
@@ -147,7 +148,8 @@ class _Dielectric(_Spec):
 
 
 class _Layer(_Spec):
-    def validate(self, path):
+    def validate(self, path=None):
+        path = path or "layer"
         for name in ("top", "base"):
             child = getattr(self, name)
             if not isinstance(child, SPEC_TYPES):

@@ -183,8 +183,9 @@ float lama_refraction_roughness(float top_roughness, float eta)
 // through the top, treated as smooth: the base is seen through eta = top IOR / outside IOR, blended
 // toward 1 by coverage and compounded with the interfaces above; a bumpy top's normal distorts it.
 // Rough Coating clamps the base's roughness up to what the top's refraction scatters it to.
-// coated says the base is under a coat (its tint then varies with the view).
-void lama_base_situation(float coating, float rough, float top_mix, float outside_ior, float roughness_floor, float view_eta, vector above_normal, float coated, float top_ior, float top_roughness, vector top_normal, output float outside_ior_out, output float roughness_floor_out, output float view_eta_out, output vector above_normal_out, output float coated_out)
+// coated says the base is under a coat that does something -- an interface or absorption -- so its
+// tint varies with the view (the native conductor then leaves Cycles' exact closure).
+void lama_base_situation(float coating, float rough, float top_mix, float outside_ior, float roughness_floor, float view_eta, vector above_normal, float coated, float top_ior, float top_roughness, vector top_normal, color absorption_color, float absorption_radius, float thickness, output float outside_ior_out, output float roughness_floor_out, output float view_eta_out, output vector above_normal_out, output float coated_out)
 {
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     float eta = top_ior / max(outside_ior, 0.0001);
@@ -192,7 +193,7 @@ void lama_base_situation(float coating, float rough, float top_mix, float outsid
     roughness_floor_out = max(roughness_floor, lama_refraction_roughness(top_roughness, eta) * (m * clamp(rough, 0.0, 1.0)));
     view_eta_out = view_eta * (((eta - 1.0) * m) + 1.0);
     above_normal_out = (coating > 0.5) ? top_normal : above_normal;
-    coated_out = max(coated, m > 0.0);
+    coated_out = max(coated, (m > 0.0) * max(abs(eta - 1.0) > 0.0001, (max(thickness, 0.0) * (1.0 - min(absorption_color[0], min(absorption_color[1], absorption_color[2])))) > 0.0));
 }
 
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's

@@ -189,21 +189,26 @@ def refraction_roughness(o, top_roughness: FLOAT, eta: FLOAT) -> FLOAT:
 @formula(outputs=("outside_ior", "roughness_floor", "view_eta", "above_normal", "coated"))
 def base_situation(o, coating: FLOAT, rough: FLOAT, top_mix: FLOAT, outside_ior: FLOAT, roughness_floor: FLOAT,
                    view_eta: FLOAT, above_normal: VECTOR, coated: FLOAT, top_ior: FLOAT, top_roughness: FLOAT,
-                   top_normal: VECTOR) -> (FLOAT, FLOAT, FLOAT, VECTOR, FLOAT):
+                   top_normal: VECTOR, absorption_color: COLOR, absorption_radius: FLOAT,
+                   thickness: FLOAT) -> (FLOAT, FLOAT, FLOAT, VECTOR, FLOAT):
     """The situation a layer evaluates its base in. coating = 1 for Rough and Smooth Coating (0 for
     Fresnel Blend, which evaluates the base as if the top were absent), rough = 1 for Rough Coating.
     Relative IOR: the medium above the base is the top (OpenPBR's lerp by coverage). Refraction
     through the top, treated as smooth: the base is seen through eta = top IOR / outside IOR, blended
     toward 1 by coverage and compounded with the interfaces above; a bumpy top's normal distorts it.
     Rough Coating clamps the base's roughness up to what the top's refraction scatters it to.
-    coated says the base is under a coat (its tint then varies with the view)."""
+    coated says the base is under a coat that does something -- an interface or absorption -- so its
+    tint varies with the view (the native conductor then leaves Cycles' exact closure)."""
     m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
     eta = o.let("eta", top_ior / o.max(outside_ior, 1e-4))
     below_ior = o.fma(top_ior - outside_ior, m, outside_ior)
     below_view_eta = view_eta * o.fma(eta - 1.0, m, 1.0)
     floor = o.max(roughness_floor, refraction_roughness(o, top_roughness, eta) * (m * o.clamp(rough, 0.0, 1.0)))
     normal = o.select(o.gt(coating, 0.5), top_normal, above_normal)
-    return below_ior, floor, below_view_eta, normal, o.max(coated, o.gt(m, 0.0))
+    interface = o.gt(o.abs(eta - 1.0), ETA_EPS)
+    absorbs = o.gt(o.max(thickness, 0.0) * (1.0 - o.min_channel(absorption_color)), 0.0)
+    active = o.gt(m, 0.0) * o.max(interface, absorbs)
+    return below_ior, floor, below_view_eta, normal, o.max(coated, active)
 
 
 @formula

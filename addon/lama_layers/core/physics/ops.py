@@ -160,6 +160,9 @@ class NumpyOps:
     def max_channel(self, c):
         return np.max(c, axis=-1, keepdims=True)
 
+    def min_channel(self, c):
+        return np.min(c, axis=-1, keepdims=True)
+
     def channel_sum(self, c):
         return np.sum(c, axis=-1, keepdims=True)
 

@@ -240,6 +240,11 @@ class OslOps:
         return fn("max", FLOAT, Sym(f"{c.text}[0]", FLOAT, True), fn("max", FLOAT, Sym(f"{c.text}[1]", FLOAT, True),
                                                                        Sym(f"{c.text}[2]", FLOAT, True)))
 
+    def min_channel(self, c):
+        c = self.let("ch", c)
+        return fn("min", FLOAT, Sym(f"{c.text}[0]", FLOAT, True), fn("min", FLOAT, Sym(f"{c.text}[1]", FLOAT, True),
+                                                                       Sym(f"{c.text}[2]", FLOAT, True)))
+
     def channel_sum(self, c):
         c = self.let("ch", c)
         return Sym(f"{c.text}[0] + {c.text}[1] + {c.text}[2]", FLOAT)

@@ -22,13 +22,15 @@ def mode_flags(mode, base_is_diffuse=False):
 
 
 def base_situation(mode, *, outside_ior=1.0, roughness_floor=0.0, view_eta=1.0, coated=0.0, top_ior=1.5,
-                   top_roughness=0.0, top_mix=1.0, base_is_diffuse=False):
+                   top_roughness=0.0, top_mix=1.0, base_is_diffuse=False, absorption_color=(1, 1, 1),
+                   absorption_radius=1.0, top_thickness=0.0):
     """(outside_ior, roughness_floor, view_eta, coated) a layer in ``mode`` evaluates its base with."""
     c, r = mode_flags(mode, base_is_diffuse)
     ior, floor, eta, _normal, coat = evaluate(
         F.base_situation, coating=c, rough=r, top_mix=top_mix, outside_ior=outside_ior, roughness_floor=roughness_floor,
         view_eta=view_eta, above_normal=(0.0, 0.0, 0.0), coated=coated, top_ior=top_ior, top_roughness=top_roughness,
-        top_normal=(0.0, 0.0, 0.0))
+        top_normal=(0.0, 0.0, 0.0), absorption_color=absorption_color, absorption_radius=absorption_radius,
+        thickness=top_thickness)
     return float(ior), float(floor), float(eta), float(coat)
 
 

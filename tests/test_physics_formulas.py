@@ -1,0 +1,126 @@
+"""The formulas themselves (numpy): identities, energy, extremes, and exact results they must reproduce."""
+
+import numpy as np
+import pytest
+
+from lama_lab import exact
+from lama_layers.core.physics import formulas as F
+from lama_layers.core.physics import reference as ref
+from lama_layers.core.physics.ops import evaluate
+
+pytestmark = pytest.mark.unit
+
+COS = np.linspace(0.0, 1.0, 101)  # includes exactly grazing
+MODES = ("FRESNEL_BLEND", "ROUGH_COATING", "SMOOTH_COATING")
+
+
+def test_01_fresnel_known_values():
+    f = lambda c, e: float(evaluate(F.fresnel_dielectric, cos_i=c, eta=e))  # noqa: E731
+    assert f(1.0, 1.5) == pytest.approx(0.04, abs=1e-6)
+    assert f(0.0, 1.5) == pytest.approx(1.0)
+    assert f(0.5, 1.0) == 0.0 and f(0.5, 1.0 + 1e-6) == 0.0  # no interface
+    assert f(0.1, 1 / 1.5) == 1.0  # total internal reflection beyond the critical angle
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("diffuse", [False, True])
+def test_02_top_of_ior_one_without_absorption_is_identity(mode, diffuse):
+    w = ref.base_weight(mode, COS, top_ior=1.0, base_is_diffuse=diffuse, base_albedo=(0.8, 0.8, 0.8),
+                        top_roughness=0.7)
+    assert np.allclose(w, 1.0)
+    ior, floor, eta, _c = ref.base_situation(mode, top_ior=1.0, top_roughness=0.7)
+    assert (ior, floor, eta) == (1.0, 0.0, 1.0)  # a rough top of IOR 1 roughens nothing (OpenPBR #239)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_03_top_mix_zero_is_identity(mode):
+    w = ref.base_weight(mode, COS, top_ior=2.0, top_mix=0.0, absorption_color=(0, 0, 0), top_thickness=5.0,
+                        top_roughness=0.8)
+    assert np.allclose(w, 1.0)
+    assert ref.base_situation(mode, top_ior=2.0, top_roughness=0.8, top_mix=0.0)[:3] == (1.0, 0.0, 1.0)
+
+
+@pytest.mark.parametrize("eta", [1.0, 1.5, 3.0])
+@pytest.mark.parametrize("rough", [0.0, 0.5, 1.0])
+@pytest.mark.parametrize("color, thickness", [((0, 0, 0), 0.0), ((0, 0, 0), 10.0), ((1, 1, 1), 10.0),
+                                              ((0.8, 0.1, 0.1), 3.2), ((0.5, 0.5, 0.5), 1e6)])
+def test_04_extremes_are_finite_and_bounded(eta, rough, color, thickness):
+    w = ref.base_weight("ROUGH_COATING", COS, top_ior=eta, absorption_color=color, top_thickness=thickness,
+                        base_roughness=rough, base_albedo=(1, 1, 1), top_roughness=1.0)
+    assert np.isfinite(w).all()
+    assert (w >= 0).all() and (w <= 1.0 + 1e-9).all()
+
+
+def test_05_black_absorption_with_zero_thickness_absorbs_nothing():
+    w = ref.base_weight("SMOOTH_COATING", COS, top_ior=1.0, absorption_color=(0, 0, 0), top_thickness=0.0)
+    assert np.allclose(w, 1.0)
+
+
+def test_06_thickness_darkens_and_tints_monotonically():
+    ws = [ref.base_weight("ROUGH_COATING", np.array([0.8]), top_ior=1.5, absorption_color=(0.9, 0.3, 0.3),
+                          top_thickness=d)[0] for d in (0.0, 1.0, 1.6, 2.2, 3.2)]
+    for a, b in zip(ws, ws[1:], strict=False):
+        assert (b <= a).all()
+        assert b[1] / b[0] < a[1] / a[0]  # redder with thickness
+
+
+def test_07_grazing_path_stays_finite_through_refraction():
+    # 1/cos diverges without refraction; inside an eta = 1.5 top it is bounded by 1/sqrt(1 - 1/eta^2).
+    mu_t = float(evaluate(F.refracted_cos, cos_o=0.0, eta=1.5))
+    assert mu_t == pytest.approx(np.sqrt(1 - 1 / 1.5**2), rel=1e-3)
+
+
+@pytest.mark.parametrize("eta", [1.0, 1.33, 1.5, 2.0, 3.0])
+def test_08_diffuse_exchange_conserves_energy_and_matches_the_mean_fresnel(eta):
+    e_out, r_in = evaluate(F.diffuse_exchange, eta=eta, absorption_color=(1, 1, 1), x=0.0)
+    assert np.allclose(e_out + r_in, 1.0)
+    # light leaving a Lambertian under a smooth interface: (1 - F_avg) / eta^2
+    assert e_out == pytest.approx(np.full(3, (1 - exact.fresnel_avg(eta)) / eta**2), abs=3e-4)
+
+
+@pytest.mark.parametrize("eta", [1.33, 1.5, 2.0, 3.0])
+@pytest.mark.parametrize("colour, depth", [((0.9, 0.5, 0.1), 1.0), ((0.9, 0.5, 0.1), 3.2), ((1, 1, 1), 0.0)])
+def test_09_coating_over_lambert_is_exact_in_the_thin_layer_limit(eta, colour, depth):
+    """F + (1 - F) w rho against the all-bounce integral of exact.coated_lambert_albedo."""
+    mu = np.linspace(0.05, 1.0, 20)
+    f = evaluate(F.fresnel_dielectric, cos_i=mu, eta=np.full(mu.shape, eta))[:, None]
+    w = ref.base_weight("SMOOTH_COATING", mu, top_ior=eta, absorption_color=colour, top_thickness=depth,
+                        base_is_diffuse=True, base_albedo=(0.8, 0.8, 0.8))
+    truth = exact.coated_lambert_albedo(mu, eta, 0.8, colour, depth)
+    assert np.abs(f + (1 - f) * w * 0.8 - truth).max() < 1e-3
+
+
+@pytest.mark.parametrize("r, g", [((0.9, 0.5, 0.04), (0.0, 0.0, 0.0)), ((0.95, 0.6, 0.3), (0.5, 0.8, 1.0)),
+                                  ((0.02, 0.2, 0.97), (1.0, 0.3, 0.0))])
+def test_10_artistic_ior_reproduces_its_reflectivity(r, g):
+    n, k = evaluate(F.artistic_ior, reflectivity=r, edge_color=g)
+    assert np.allclose(exact.fresnel_conductor(1.0, n, k), r, atol=1e-6)
+
+
+def test_11_refraction_roughness_vanishes_without_an_interface_and_is_capped():
+    rr = lambda r, eta: float(evaluate(F.refraction_roughness, top_roughness=r, eta=eta))  # noqa: E731
+    assert rr(0.8, 1.0) == 0.0
+    assert rr(0.5, 1.5) == pytest.approx(0.5 * np.sqrt(0.5 / np.sqrt(2)))  # 0.297: Rough Coating's floor
+    assert rr(0.5, 3.0) == 0.5  # at most the top's own roughness (Lama's clamp)
+
+
+def test_12_nested_coats_compound_the_view_eta_and_keep_the_largest_floor():
+    outside, floor, eta, coated = ref.base_situation("ROUGH_COATING", top_ior=1.5, top_roughness=0.5)
+    inner = ref.base_situation("SMOOTH_COATING", outside_ior=outside, roughness_floor=floor, view_eta=eta,
+                               coated=coated, top_ior=1.8, top_roughness=0.1)
+    assert inner[0] == pytest.approx(1.8) and inner[2] == pytest.approx(1.5 * 1.8 / 1.5)
+    assert inner[1] == pytest.approx(floor) and inner[3] == 1.0
+
+
+def test_13_seen_alpha_widens_by_eta_and_respects_the_floor():
+    a = lambda r, f, e: float(evaluate(F.seen_alpha, roughness=r, roughness_floor=f, view_eta=e))  # noqa: E731
+    assert a(0.3, 0.0, 1.0) == pytest.approx(0.09)
+    assert a(0.3, 0.0, 1.5) == pytest.approx(0.135)
+    assert a(0.3, 0.6, 1.5) == pytest.approx(0.36)
+    assert a(1.0, 0.0, 3.0) == 1.0
+
+
+def test_14_absorption_volume_leaves_the_colour_after_one_radius():
+    colour, density = evaluate(F.absorption_volume, absorption_color=(0.5, 0.25, 0.8), absorption_radius=2.0)
+    sigma = density * (1.0 - colour)  # Cycles: sigma_a = density (1 - color)
+    assert np.exp(-sigma * 2.0) == pytest.approx((0.5, 0.25, 0.8))
