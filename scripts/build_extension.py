@@ -1,38 +1,84 @@
-"""Pack addon/lama_layers, osl/ and node_groups/ into one installable extension zip.
+"""Build the extension zip with Blender's own extension builder, from the add-on's tracked files.
 
-    python scripts/build_extension.py --out dist
+    python scripts/build_extension.py --out dist        # dist/lama_layers-<version>.zip
 
-The zip has the manifest at its root (Blender's extension layout); the OSL
-sources go to ``osl/`` inside the package, where ``core.oslsource.osl_dir``
-finds them, and the generated node-group library (if built) to ``node_groups/``.
+The package is ``addon/lama_layers`` alone (its OSL sources live inside it). Only
+the files git tracks there are packed -- copied to a scratch folder first, so an
+editor's swap file or a stray build product never ships -- and the zip is made
+and then checked by ``blender_ext.py build`` / ``validate``, what
+``blender --command extension`` and the extensions platform run.
 """
 
 import argparse
+import glob
 import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import tomllib
-import zipfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PKG = os.path.join(ROOT, "addon", "lama_layers")
 
 
-def build(out_dir):
+class BuildError(RuntimeError):
+    pass
+
+
+def blender_ext():
+    """Path of Blender's ``blender_ext.py`` in the bpy module."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("bpy")
+    if spec is None or not spec.submodule_search_locations:
+        raise BuildError("the bpy module is not installed (make venv)")
+    found = glob.glob(os.path.join(spec.submodule_search_locations[0], "*", "scripts", "addons_core", "bl_pkg",
+                                   "cli", "blender_ext.py"))
+    if not found:
+        raise BuildError("bpy has no addons_core/bl_pkg/cli/blender_ext.py")
+    return found[0]
+
+
+def tracked_files():
+    """The add-on's files git tracks (relative to the package)."""
+    try:
+        out = subprocess.run(["git", "ls-files", "-z", "--", "."], cwd=PKG, capture_output=True, check=True)
+    except (OSError, subprocess.CalledProcessError) as e:
+        raise BuildError(f"cannot list the tracked files with git ({e}); build from a git checkout") from None
+    files = [f for f in out.stdout.decode().split("\0") if f]
+    if "blender_manifest.toml" not in files:
+        raise BuildError("blender_manifest.toml is not tracked")
+    return files
+
+
+def manifest():
     with open(os.path.join(PKG, "blender_manifest.toml"), "rb") as fh:
-        manifest = tomllib.load(fh)
+        return tomllib.load(fh)
+
+
+def run_ext(*args):
+    proc = subprocess.run([sys.executable, blender_ext(), *args], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"blender_ext.py {args[0]} failed:\n{proc.stdout}{proc.stderr}")
+    return proc.stdout
+
+
+def build(out_dir):
+    m = manifest()
+    out_dir = os.path.abspath(out_dir)
     os.makedirs(out_dir, exist_ok=True)
-    path = os.path.join(out_dir, f"{manifest['id']}-{manifest['version']}.zip")
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        for folder, dirs, files in os.walk(PKG):
-            dirs[:] = [d for d in dirs if d != "__pycache__"]
-            for name in sorted(files):
-                full = os.path.join(folder, name)
-                zf.write(full, os.path.relpath(full, PKG))
-        for sub, exts in (("osl", (".osl", ".h")), ("node_groups", (".blend", ".md"))):
-            src = os.path.join(ROOT, sub)
-            for name in sorted(os.listdir(src)) if os.path.isdir(src) else ():
-                if name.endswith(exts):
-                    zf.write(os.path.join(src, name), f"{sub}/{name}")
+    path = os.path.join(out_dir, f"{m['id']}-{m['version']}.zip")
+    with tempfile.TemporaryDirectory(prefix="lama_ext_") as tmp:
+        src = os.path.join(tmp, m["id"])
+        for rel in tracked_files():
+            dst = os.path.join(src, rel)
+            os.makedirs(os.path.dirname(dst), exist_ok=True)
+            shutil.copy2(os.path.join(PKG, rel), dst)
+        if os.path.exists(path):
+            os.remove(path)
+        run_ext("build", "--source-dir", src, "--output-filepath", path)
+    run_ext("validate", path)
     return path
 
 
@@ -40,7 +86,11 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default=os.path.join(ROOT, "dist"), help="folder for the zip (default dist/)")
     args = parser.parse_args(argv)
-    print(build(args.out))
+    try:
+        print(build(args.out))
+    except BuildError as e:
+        print(f"build_extension: error: {e}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -17,3 +17,9 @@ LAYERED_ALBEDO_EXACT = 0.005
 PARITY = 1e-5
 # EEVEE holds textures and the render result in half floats (11-bit mantissa): median error.
 PARITY_EEVEE = 2e-3
+# Native (Blender's own BSDF nodes) against the exact OSL implementation, furnace mean per channel: the
+# native conductor under a coat is a glossy lobe coloured by the Fresnel at the view angle, a native top's
+# albedo a fit of Cycles' LUT (docs/engines.md).
+NATIVE_VS_OSL_MEAN = 0.03
+# EEVEE against Cycles: a Principled-coat control's own gap, plus this (the issue's 5 %).
+EEVEE_MARGIN = 0.05

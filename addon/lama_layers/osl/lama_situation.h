@@ -27,9 +27,13 @@
 // `below` when evaluated as a top. Cycles' layer() scales the base by 1 - albedo(top) relative
 // to the layer's own weight, so the tint goes outside layer() and is divided out of `below`
 // (which already carries it): the base is dimmed by the top's albedo alone.
+// Measured (Cycles 5.0, 5.2): a colour weight multiplying a layer() closure directly is dropped
+// (a float one is kept); multiplying a sum that holds it works, so a zero-weight diffuse -- which
+// allocates nothing -- makes the sum.
 #define LAMA_RETURN(lobe) \
     if (as_top > 0.5) \
-        bsdf = coat_tint * layer(clamp(top_weight, 0.0, 1.0) * (lobe), lama_untinted(below, coat_tint)); \
+        bsdf = coat_tint * (layer(clamp(top_weight, 0.0, 1.0) * (lobe), lama_untinted(below, coat_tint)) \
+                            + color(0) * diffuse(N)); \
     else \
         bsdf = coat_tint * (lobe);
 
