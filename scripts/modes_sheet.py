@@ -12,7 +12,7 @@ import sys
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, "addon"))
+sys.path[:0] = [os.path.join(ROOT, "addon"), os.path.join(ROOT, "lab")]
 if "--" in sys.argv:  # blender -b -P scripts/modes_sheet.py -- ARGS
     sys.argv = [sys.argv[0]] + sys.argv[sys.argv.index("--") + 1:]
 
@@ -24,13 +24,14 @@ def main(argv=None):
     parser.add_argument("--out", default=os.path.join(ROOT, "out", "modes_side_by_side.png"))
     parser.add_argument("--resolution", type=int, default=200)
     parser.add_argument("--samples", type=int, default=64)
+    parser.add_argument("--backend", choices=("osl", "svm", "eevee"), default="osl",
+                        help="what renders the Lama materials (default: the exact OSL implementation)")
     args = parser.parse_args(argv)
 
-
     import lama_layers
+    from lama_lab import lookdev, render, sheets
     from lama_layers import api
-    from lama_layers.blender import lookdev, render
-    from lama_layers.core import sheets, specs
+    from lama_layers.core import nodedefs, specs
 
     try:
         spec = api.load_spec(args.spec)
@@ -41,10 +42,11 @@ def main(argv=None):
         return 2
     lama_layers.register()
     settings = lookdev.Settings(samples=args.samples, resolution=(args.resolution, args.resolution))
-    scene = lookdev.new_scene(settings)
+    scene = lookdev.new_scene(settings, backend=args.backend)
     stage = lookdev.build_stage(scene)
     tiles, labels = [], []
-    for mode, label, _doc in lama_layers.core.nodespec.MODES:
+    for item in nodedefs.MODES:
+        mode, label = item.id, item.label
         variant = dataclasses.replace(spec, mode=mode)
         stage.set_material(api.build_material(f"modes_{mode}", variant))
         start = time.perf_counter()

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(REPO, "addon"))
 
-from lama_layers.core import comparison as cmp
-from lama_layers.core import metrics, sheets, specs
+from lama_lab import comparison as cmp
+from lama_lab import metrics, sheets
+from lama_layers.core import specs
 
 SCRIPT = os.path.join(REPO, "scripts", "comparison_set.py")
 
@@ -217,7 +217,7 @@ def test_14_script_argv_for_blender_and_python():
 
 @pytest.mark.bpy
 def test_15_truth_cache_lookup_store_prune(blender, tmp_path):
-    from lama_layers.blender.comparison import TruthCache
+    from lama_lab.comparison_run import TruthCache
 
     committed, local = tmp_path / "committed", tmp_path / "local"
     committed.mkdir()
@@ -282,7 +282,7 @@ def test_20_ci_run_succeeds_and_writes_every_output(ci_run):
 @pytest.mark.render
 def test_21_images_parse_nan_free_and_metrics_use_a_different_truth(blender, ci_run):
     """The error is computed against the truth file, and that truth is not the mode's own image."""
-    from lama_layers.blender import render
+    from lama_lab import render
 
     proc, out, _ = ci_run
     assert proc.returncode == 0
@@ -325,7 +325,7 @@ def test_22_second_run_reuses_cached_truths(ci_run, tmp_path):
 @pytest.mark.render
 def test_23_failed_case_is_reported_and_run_continues(blender, tmp_path, monkeypatch):
     """A mode that raises is listed in failures; the others are still rendered; the result is not ok."""
-    from lama_layers.blender import comparison as bc
+    from lama_lab import comparison_run as bc
 
     def broken(stage, case, mode):
         raise RuntimeError("broken on purpose")

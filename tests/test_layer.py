@@ -198,8 +198,9 @@ def test_09_coating_weight_matches_numpy_over_gold(furnace):
     expect = reference.base_weight("SMOOTH_COATING", cos, top_ior=1.8, absorption_color=top.absorption_color,
                                    top_thickness=1.0, base_roughness=0.3, base_albedo=f0)
     # the gold's Fresnel taken at the refracted angle (its lobe also widens by eta; energy-neutral with multi_ggx)
-    expect = expect * reference.evaluate(reference.F.seen_fresnel_conductor, cos_o=cos, view_eta=np.full(cos.shape, 1.8),
-                                         n=n / 1.8, k=k / 1.8)
+    seen = reference.evaluate(reference.F.seen_fresnel_conductor, cos_o=cos, view_eta=np.full(cos.shape, 1.8),
+                              n=n / 1.8, k=k / 1.8)
+    expect = expect * seen
     assert np.abs(w.mean(0) - expect.mean(0)).max() < tol.WEIGHT_VS_NUMPY
 
 

@@ -1,14 +1,9 @@
-"""Unit tests of lama_layers.core.metrics: known inputs, known answers (no bpy)."""
-
-import os
-import sys
+"""Unit tests of lama_lab.metrics: known inputs, known answers (no bpy)."""
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "addon"))
-
-from lama_layers.core import metrics  # noqa: E402 - after the sys.path insert
+from lama_lab import metrics
 
 pytestmark = pytest.mark.unit
 

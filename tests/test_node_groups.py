@@ -1,24 +1,22 @@
 """The shipped node-group library is generated from the current builders."""
 
-import os
-
 import pytest
 
-from .helpers import import_script
+from lama_layers.core import nodedefs
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from .helpers import import_script
 
 
 @pytest.mark.bpy
 def test_01_library_is_up_to_date(blender):
     build_node_groups = import_script("build_node_groups")
-    from lama_layers.blender import trees
+    from lama_layers.blender import groups
 
     with blender.data.libraries.load(build_node_groups.OUT) as (src, dst):
-        dst.node_groups = list(src.node_groups)
+        dst.node_groups = [n for n in src.node_groups if n in {d.label for d in nodedefs.NODES.values()}]
     loaded = {g.name: g for g in dst.node_groups}
-    for tree_name, label in build_node_groups.library_names():
-        kind, _, mode = tree_name.removeprefix(".lama_").partition("_")
-        stamp = trees.tree_stamp(kind, mode.upper() or None)
-        assert loaded[label].get("lama_stamp") == stamp, \
-            f"{label} is stale: run `python scripts/build_node_groups.py`"
+    for kind, d in nodedefs.NODES.items():
+        assert d.label in loaded, f"{d.label} missing: run `python scripts/build_node_groups.py`"
+        assert loaded[d.label].get(groups.STAMP_KEY) == groups.group_stamp(kind), \
+            f"{d.label} is stale: run `python scripts/build_node_groups.py`"
+        assert loaded[d.label].asset_data is not None

@@ -160,9 +160,9 @@ def test_04_shaders_equal_numpy(blender, tmp_path, implementation, backend):
             if err > tol.PARITY:
                 rel = np.abs(got[name] - want[name]) / np.maximum(1.0, np.abs(want[name]))
                 worst = int(np.argmax(rel.reshape(N, -1).max(axis=1)))
-                failures.append(f"{f.name}.{name}: {err:.2e} at " +
-                                ", ".join(f"{k}={np.round(v[worst], 7).tolist()}" for k, v in inputs.items()) +
-                                f" -> {np.round(got[name][worst], 7).tolist()} vs {np.round(want[name][worst], 7).tolist()}")
+                where = ", ".join(f"{k}={np.round(v[worst], 7).tolist()}" for k, v in inputs.items())
+                failures.append(f"{f.name}.{name}: {err:.2e} at {where} -> {np.round(got[name][worst], 7).tolist()} "
+                                f"vs {np.round(want[name][worst], 7).tolist()}")
     assert not failures, "\n".join(failures)
 
 

@@ -731,11 +731,11 @@ def _clock(seconds):
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
-def new_scene(settings):
-    """An empty scene with the project's pinned Cycles settings (render.configure_cycles)."""
+def new_scene(settings, backend="osl"):
+    """An empty scene with the lab's pinned render settings (``render.configure``)."""
     scene = bpy.data.scenes.new(STAGE_NAME)
-    render.configure(scene, samples=settings.samples, resolution=settings.resolution, seed=settings.seed,
-                     bounces=settings.bounces)
+    render.configure(scene, backend=backend, samples=settings.samples, resolution=settings.resolution,
+                     seed=settings.seed, bounces=settings.bounces)
     scene.cycles.sample_clamp_indirect = settings.clamp_indirect
     return scene
 

@@ -78,14 +78,18 @@ def backend_of(scene):
     return "osl" if scene.cycles.shading_system else "svm"
 
 
-def render_exr(scene, path):
-    """Render ``scene`` to a float EXR at ``path``; return (pixels RGBA float32 HxWx4, top row first, seconds)."""
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+def set_exr_output(scene):
     settings = scene.render.image_settings
     settings.media_type = "IMAGE"
     settings.file_format = "OPEN_EXR"
     settings.color_depth = "32"
     settings.exr_codec = "ZIP"
+
+
+def render_exr(scene, path):
+    """Render ``scene`` to a float EXR at ``path``; return (pixels RGBA float32 HxWx4, top row first, seconds)."""
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    set_exr_output(scene)
     scene.render.filepath = path
     if os.path.exists(path):
         os.remove(path)

@@ -33,6 +33,7 @@ from ..core.physics import formulas as F
 from . import nodemath, osl
 
 GROUP_VERSION = 1  # bump when a builder changes the groups it makes
+PICK_LABEL = "OSL where OSL runs"  # the Mix Shader between a material's native and OSL branches
 STAMP_KEY = "lama_stamp"
 KIND_KEY = "lama_kind"
 
@@ -317,7 +318,7 @@ def _build_material(tree, kind):
         b.links.new(s[f.name], sock)
     # native: Blender's own BSDF nodes
     native = _NATIVE[kind](b, s, params, 100, -300)
-    pick = _mix_shader(b, 0.0, native, script.outputs["bsdf"], 1300, 0, label="OSL where OSL runs")
+    pick = _mix_shader(b, 0.0, native, script.outputs["bsdf"], 1300, 0, label=PICK_LABEL)
     b.links.new(script.outputs["is_osl"], pick.node.inputs[0])
     b.links.new(pick, cout.inputs["bsdf"])
     _outputs(b, gout, cout.outputs[0], meta, 1800, 300)
@@ -441,9 +442,9 @@ def _native_dielectric(b, s, params, x, y):
     r = b.math("SQRT", a, None, x + 200, y - 500)
     cos_o = _cos_view(b, nb, incoming, x + 600, y - 150)
     # as a top: a glossy reflection mixed over below by its albedo
-    top_color, top_fac = b.formula(F.native_dielectric_top, [cos_o, params["ior"], s["outside_ior"], params["roughness"],
-                                                             params["reflection_tint"], s["coat_tint"],
-                                                             s["top_weight"]], x + 600, y - 400)
+    top_color, top_fac = b.formula(F.native_dielectric_top,
+                                   [cos_o, params["ior"], s["outside_ior"], params["roughness"],
+                                    params["reflection_tint"], s["coat_tint"], s["top_weight"]], x + 600, y - 400)
     glossy = b.node("ShaderNodeBsdfAnisotropic", x + 900, y - 300, distribution="MULTI_GGX")
     b.link(top_color, glossy.inputs["Color"])
     b.link(r, glossy.inputs["Roughness"])
@@ -489,8 +490,9 @@ def _build_layer(tree, kind="layer"):
     auto = b.node("ShaderNodeCombineXYZ", -1700, 200, label="Auto")
     diffuse_flags, specular_flags = nd.MODE_FLAGS[nd.auto_mode(True)], nd.MODE_FLAGS[nd.auto_mode(False)]
     for i in range(2):
-        b.link(b.formula(F.lerp, [specular_flags[i], diffuse_flags[i], base.outputs["is_diffuse"]], -1850, 200 - 100 * i),
-               auto.inputs[i])
+        flag = b.formula(F.lerp, [specular_flags[i], diffuse_flags[i], base.outputs["is_diffuse"]],
+                         -1850, 200 - 100 * i)
+        b.link(flag, auto.inputs[i])
     flag_values = {mode_id: (*flags, 0.0) for mode_id, flags in nd.MODE_FLAGS.items()}
     mode = _menu_switch(b, gin, nodedef.input("mode"), "VECTOR", {"AUTO": auto.outputs[0], **flag_values}, -1500, 200)
     flags = b.node("ShaderNodeSeparateXYZ", -1300, 200, label="coating, rough")

@@ -52,7 +52,7 @@ BUILD_INPUTS = (
           "Relative IOR of the (smooth) interfaces the material is seen through, 1 = none: "
           "widens its lobe and refracts its view angle."),
     Field("above_normal", "VECTOR", (0.0, 0.0, 0.0),
-          "Shading normal of the interface above (a bumpy coat), (0,0,0) = flat: distorts the material seen through it.",
+          "Shading normal of the interface above (a bumpy coat), (0,0,0) = flat: distorts what is seen through it.",
           "normal"),
     Field("coated", "FLOAT", 0.0, "1 under a coating (Rough or Smooth Coating) layer: the tint varies with the view."),
     Field("coat_tint", "VECTOR", (1.0, 1.0, 1.0), "Colour the coats above put on this material's lobes.", "color"),

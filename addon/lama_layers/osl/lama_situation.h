@@ -11,7 +11,7 @@
     float view_eta = 1.0 [[ string label = "View Eta", string page = "Situation", \
         string help = "Relative IOR of the (smooth) interfaces the material is seen through, 1 = none: widens its lobe and refracts its view angle." ]], \
     normal above_normal = normal(0.0, 0.0, 0.0) [[ string label = "Above Normal", string page = "Situation", \
-        string help = "Shading normal of the interface above (a bumpy coat), (0,0,0) = flat: distorts the material seen through it." ]], \
+        string help = "Shading normal of the interface above (a bumpy coat), (0,0,0) = flat: distorts what is seen through it." ]], \
     float coated = 0.0 [[ string label = "Coated", string page = "Situation", \
         string help = "1 under a coating (Rough or Smooth Coating) layer: the tint varies with the view." ]], \
     color coat_tint = color(1.0, 1.0, 1.0) [[ string label = "Coat Tint", string page = "Situation", \

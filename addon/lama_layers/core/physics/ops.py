@@ -30,7 +30,6 @@ VECTOR -- so FLOAT x COLOR broadcasts as it does in OSL.
 """
 
 import inspect
-import math
 
 import numpy as np
 
@@ -198,7 +197,7 @@ def evaluate(f, **inputs):
     out = f(NUMPY, *args)
     outs = out if f.multiple else (out,)
     res = []
-    for (name, kind), v in zip(f.outputs, outs, strict=True):
+    for (_name, kind), v in zip(f.outputs, outs, strict=True):
         v = np.asarray(v, float)
         if kind == FLOAT:
             v = v[..., 0] if v.ndim and v.shape[-1] == 1 else v
