@@ -50,6 +50,7 @@ IOR_EDGES = (1.0, 1.0 + 1e-6, 1.001, 3.0)
 DOMAINS = {
     "cos_i": lambda n: _with((0.0, 1.0, 1e-4, 0.5), n, 0.0, 1.0),
     "cos_o": lambda n: _with((0.0, 1.0, 1e-4, 0.05), n, 0.0, 1.0),
+    "fresnel_o": lambda n: _with((0.0, 1.0, 0.04), n, 0.0, 1.0),
     "eta": lambda n: _with(IOR_EDGES + (0.7,), n, 1.0, 3.0),
     "view_eta": lambda n: _with(IOR_EDGES, n, 1.0, 3.0),
     "ior": lambda n: _with(IOR_EDGES, n, 1.0, 3.0),
@@ -193,3 +194,36 @@ def test_06_the_check_bites(blender, tmp_path, monkeypatch):
     inputs = grid(f)
     got = parity.evaluate(blender, f, inputs, "nodes", "svm", tmp_path)["result"]
     assert _mismatch(got, _reference(f, inputs)["result"]) > 100 * tol.PARITY
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("backend", ["svm", "osl"])
+def test_07_blenders_fresnel_node_is_the_formula_at_the_view_angle(blender, scene, tmp_path, backend):
+    """The native branches take F at the view angle from Blender's Fresnel node (one node): it is
+    fresnel_dielectric at |N.I|, pixel for pixel on a sphere seen from every angle."""
+    from lama_lab import probe, render
+    from lama_layers.blender import groups, nodemath
+
+    def emission_of(eta, use_node):
+        mat = blender.data.materials.new(f"fresnel {eta} {use_node}")
+        tree = mat.node_tree
+        tree.nodes.clear()
+        b = groups._Builder(tree)
+        if use_node:
+            f = groups._fresnel_view(b, eta, None, 0, 0)
+        else:
+            ng, incoming = groups._view(b, None, 0, 0)
+            f = nodemath.call_formula(tree, F.fresnel_dielectric, [groups._cos_view(b, ng, incoming, 0, 0), eta])
+        em = b.node("ShaderNodeEmission", 400, 0)
+        b.link(f, em.inputs["Color"])
+        out = b.node("ShaderNodeOutputMaterial", 600, 0)
+        b.link(em.outputs[0], out.inputs["Surface"])
+        return mat
+
+    m = probe.inside(48)
+    for eta in (1.0, 1.0 + 1e-6, 1.33, 1.5, 3.0):
+        px = []
+        for use_node in (True, False):
+            probe.build(scene, emission_of(eta, use_node), resolution=48, samples=1, world=0.0, backend=backend)
+            px.append(render.render_exr(scene, str(tmp_path / f"f{eta}{use_node}.exr"))[0][..., 0])
+        assert np.abs(px[0][m] - px[1][m]).max() < tol.PARITY, eta

@@ -285,6 +285,16 @@ def _view(b, cin, x, y):
     return geo.outputs["Normal"], geo.outputs["Incoming"]
 
 
+def _fresnel_view(b, eta, normal, x, y):
+    """Blender's Fresnel node: F(view cosine, eta) in one node, where ``fresnel_dielectric`` is twenty
+    (the same formula, Walter et al. 2007; tests/test_engines.py ties them)."""
+    fr = b.node("ShaderNodeFresnel", x, y)
+    b.link(eta, fr.inputs["IOR"])
+    if normal is not None:
+        b.link(normal, fr.inputs["Normal"])
+    return fr.outputs[0]
+
+
 def _cos_view(b, normal, incoming, x, y):
     d = b.node("ShaderNodeVectorMath", x, y, operation="DOT_PRODUCT")
     b.link(normal, d.inputs[0])
@@ -440,11 +450,12 @@ def _native_dielectric(b, s, params, x, y):
     nb, incoming = _seen_normal(b, s, params, x, y)
     a = b.formula(F.seen_alpha, [params["roughness"], s["roughness_floor"], s["view_eta"]], x, y - 500)
     r = b.math("SQRT", a, None, x + 200, y - 500)
-    cos_o = _cos_view(b, nb, incoming, x + 600, y - 150)
     # as a top: a glossy reflection mixed over below by its albedo
+    eta = b.formula(F.relative_ior, [params["ior"], s["outside_ior"]], x + 200, y - 400)
+    fresnel = _fresnel_view(b, eta, nb, x + 400, y - 400)
     top_color, top_fac = b.formula(F.native_dielectric_top,
-                                   [cos_o, params["ior"], s["outside_ior"], params["roughness"],
-                                    params["reflection_tint"], s["coat_tint"], s["top_weight"]], x + 600, y - 400)
+                                   [fresnel, params["roughness"], params["reflection_tint"], s["coat_tint"],
+                                    s["top_weight"]], x + 600, y - 400)
     glossy = b.node("ShaderNodeBsdfAnisotropic", x + 900, y - 300, distribution="MULTI_GGX")
     b.link(top_color, glossy.inputs["Color"])
     b.link(r, glossy.inputs["Roughness"])
@@ -512,7 +523,9 @@ def _build_layer(tree, kind="layer"):
                                top.outputs["absorption_radius"], thickness], -700, y + 200, label="base situation")
         ng, incoming = _view(b, cin, -900, y - 300)
         cos_o = _cos_view(b, ng, incoming, -700, y - 300)
-        weight = b.formula(F.base_weight, [cos_o, coating, mix, top.outputs["ior"], s["outside_ior"],
+        eta = b.formula(F.coat_eta, [top.outputs["ior"], s["outside_ior"]], -900, y - 500)
+        fresnel = _fresnel_view(b, eta, None, -700, y - 500)
+        weight = b.formula(F.base_weight, [cos_o, fresnel, coating, mix, top.outputs["ior"], s["outside_ior"],
                                            top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness,
                                            base.outputs["roughness"], floor, base.outputs["is_diffuse"],
                                            base.outputs["albedo"]], -400, y - 300, label="base weight")

@@ -147,15 +147,17 @@ void lama_diffuse_exchange(float eta, color absorption_color, float x, output co
 //   diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
 //                 inside:               tau e_out / (1 - E r_in);
 // 1 / (1 - E ...) sums the inter-reflections between the base (albedo E) and the coat;
-// base_roughness in [0, 1] blends the two (1 = diffuse).
-color lama_coating_weight(float cos_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo)
+// base_roughness in [0, 1] blends the two (1 = diffuse). fresnel_o is the coat's Fresnel at the
+// view angle, F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in the native
+// implementation, one node where the formula takes twenty).
+color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo)
 {
     float e = max(eta, 1.0);
     float r_b = clamp(base_roughness, 0.0, 1.0);
     float x = max(thickness, 0.0) / max(absorption_radius, 1e-06);
     color E = clamp(base_albedo, 0.0, 1.0);
-    color tau = lama_transmittance(absorption_color, x / lama_refracted_cos(cos_o, e));
-    float F = lama_fresnel_dielectric(cos_o, e);
+    color tau = (x > 0.0) ? pow(clamp(absorption_color, 0.0, 1.0), x / lama_refracted_cos(cos_o, e)) : color(1.0);
+    float F = clamp(fresnel_o, 0.0, 1.0);
     color tau2 = tau * tau;
     color w_smooth = (tau2 * (1.0 - F)) / max(1.0 - ((E * tau2) * F), 1e-06);
     color e_out_3;
@@ -196,12 +198,18 @@ void lama_base_situation(float coating, float rough, float top_mix, float outsid
     coated_out = max(coated, (m > 0.0) * max(abs(eta - 1.0) > 0.0001, (max(thickness, 0.0) * (1.0 - min(absorption_color[0], min(absorption_color[1], absorption_color[2])))) > 0.0));
 }
 
+// The relative IOR a coating weight sees the coat with (at least 1).
+float lama_coat_eta(float top_ior, float outside_ior)
+{
+    return max(top_ior / max(outside_ior, 0.0001), 1.0);
+}
+
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
 // roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
-// topMix = 0 gives exactly the base.
-color lama_base_weight(float cos_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo)
+// topMix = 0 gives exactly the base. fresnel_o = F(cos_o, coat_eta).
+color lama_base_weight(float cos_o, float fresnel_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo)
 {
-    return mix(color(1.0), lama_coating_weight(cos_o, top_ior / max(outside_ior, 0.0001), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
+    return mix(color(1.0), lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
 }
 
 // Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
@@ -304,32 +312,37 @@ float lama_mean_channel(color c)
     return (c[0] + c[1] + c[2]) * 0.3333333333333333;
 }
 
-// A conductor under a coat (or tinted): a glossy lobe whose colour is the Fresnel at the refracted
-// view angle times the tints; approximate = 1 then, 0 where Cycles' conductor closure is exact
-// (no coat, no tint).
+// A conductor under a coat (or tinted): a glossy lobe whose colour is the conductor's Fresnel at
+// the refracted view angle times the tints -- Schlick's form from its normal-incidence reflectance,
+// which under a coat is all but exact (the refracted cosine never nears grazing: (1 - cos_t)^5 <
+// 0.002 inside IOR 1.5). approximate = 1 then; 0 where Cycles' conductor closure is exact (no coat,
+// no tint).
 void lama_native_conductor(float cos_o, float view_eta, color n, color k, color tint, color coat_tint, float coated, output color color_out, output float approximate_out)
 {
+    float m = 1.0 - lama_refracted_cos(cos_o, view_eta);
+    float m2 = m * m;
     color ch = clamp(tint, 0.0, 1.0);
-    color_out = (clamp(tint, 0.0, 1.0) * coat_tint) * lama_fresnel_conductor(lama_refracted_cos(cos_o, view_eta), n, k);
+    color_out = (clamp(tint, 0.0, 1.0) * coat_tint) * (((1.0 - lama_conductor_albedo(n, k, color(1.0))) * ((m2 * m2) * m)) + lama_conductor_albedo(n, k, color(1.0)));
     approximate_out = max(clamp(coated, 0.0, 1.0), (3.0 - (ch[0] + ch[1] + ch[2])) > 1e-06);
 }
 
-// Directional albedo of a dielectric top's reflection (what Cycles' layer() takes from its LUT):
-// the smooth Fresnel at the view angle.
-float lama_top_albedo(float cos_o, float eta, float roughness)
+// Directional albedo of a dielectric top's reflection (what Cycles' layer() takes from its LUT),
+// from its Fresnel at the view angle: the smooth Fresnel.
+float lama_top_albedo(float fresnel_o, float roughness)
 {
-    return lama_fresnel_dielectric(cos_o, eta);
+    return clamp(fresnel_o, 0.0, 1.0);
 }
 
 // A dielectric top as a Fresnel mix: (1 - fac) below + fac glossy(color). fac = topMix x the
 // top's albedo x its largest tint channel -- Cycles' layer() dims the base by the largest channel
-// too -- and the glossy lobe carries the tint's hue and the coats above.
-void lama_native_dielectric_top(float cos_o, float ior, float outside_ior, float roughness, color reflection_tint, color coat_tint, float top_weight, output color color_out, output float fac_out)
+// too -- and the glossy lobe carries the tint's hue and the coats above. fresnel_o = F(cos_o, eta)
+// with eta = relative_ior(ior, outside_ior) (Blender's Fresnel node).
+void lama_native_dielectric_top(float fresnel_o, float roughness, color reflection_tint, color coat_tint, float top_weight, output color color_out, output float fac_out)
 {
     color ch = clamp(reflection_tint, 0.0, 1.0);
     float m = max(ch[0], max(ch[1], ch[2]));
     color_out = (clamp(reflection_tint, 0.0, 1.0) / max(m, 1e-06)) * coat_tint;
-    fac_out = (clamp(top_weight, 0.0, 1.0) * lama_top_albedo(cos_o, lama_relative_ior(ior, outside_ior), roughness)) * m;
+    fac_out = (clamp(top_weight, 0.0, 1.0) * lama_top_albedo(fresnel_o, roughness)) * m;
 }
 
 // A standalone dielectric as Blender's Glass BSDF: one colour for both lobes (the transmission

@@ -147,7 +147,7 @@ def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR
 
 
 @formula
-def coating_weight(o, cos_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
+def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
                    thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR) -> COLOR:
     """Weight of the base under a coat beyond the view-side Fresnel that the top's layering
     already applies (Cycles' layer(), or the native top's Fresnel mix):
@@ -156,13 +156,17 @@ def coating_weight(o, cos_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorpt
       diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
                     inside:               tau e_out / (1 - E r_in);
     1 / (1 - E ...) sums the inter-reflections between the base (albedo E) and the coat;
-    base_roughness in [0, 1] blends the two (1 = diffuse)."""
+    base_roughness in [0, 1] blends the two (1 = diffuse). fresnel_o is the coat's Fresnel at the
+    view angle, F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in the native
+    implementation, one node where the formula takes twenty)."""
     e = o.let("e", o.max(eta, 1.0))
     r_b = o.let("r_b", o.clamp(base_roughness, 0.0, 1.0))
     x = o.let("x", o.max(thickness, 0.0) / o.max(absorption_radius, 1e-6))
     E = o.let("E", o.clamp(base_albedo, 0.0, 1.0))
-    tau = o.let("tau", transmittance(o, absorption_color, x / refracted_cos(o, cos_o, e)))
-    F = o.let("F", fresnel_dielectric(o, cos_o, e))
+    # the refracted path is never shorter than the thickness: no path, no absorption, decided on x alone
+    path = o.pow(o.clamp(absorption_color, 0.0, 1.0), x / refracted_cos(o, cos_o, e))
+    tau = o.let("tau", o.select(o.gt(x, 0.0), path, o.color(1.0)))
+    F = o.let("F", o.clamp(fresnel_o, 0.0, 1.0))
     tau2 = o.let("tau2", tau * tau)
     w_smooth = o.let("w_smooth", tau2 * (1.0 - F) / o.max(1.0 - E * tau2 * F, 1e-6))
     e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
@@ -212,14 +216,20 @@ def base_situation(o, coating: FLOAT, rough: FLOAT, top_mix: FLOAT, outside_ior:
 
 
 @formula
-def base_weight(o, cos_o: FLOAT, coating: FLOAT, top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT,
+def coat_eta(o, top_ior: FLOAT, outside_ior: FLOAT) -> FLOAT:
+    """The relative IOR a coating weight sees the coat with (at least 1)."""
+    return o.max(top_ior / o.max(outside_ior, 1e-4), 1.0)
+
+
+@formula
+def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, coating: FLOAT, top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT,
                 absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT, base_roughness: FLOAT,
                 base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR) -> COLOR:
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
     roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
-    topMix = 0 gives exactly the base."""
+    topMix = 0 gives exactly the base. fresnel_o = F(cos_o, coat_eta)."""
     r_b = o.max(o.max(base_roughness, base_floor), base_is_diffuse)
-    w = coating_weight(o, cos_o, top_ior / o.max(outside_ior, 1e-4), absorption_color, absorption_radius,
+    w = coating_weight(o, cos_o, fresnel_o, coat_eta(o, top_ior, outside_ior), absorption_color, absorption_radius,
                        thickness, r_b, base_albedo)
     m = o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0)
     return o.mix(o.color(1.0), w, m)
@@ -353,32 +363,37 @@ def mean_channel(o, c: COLOR) -> FLOAT:
 @formula(outputs=("color", "approximate"))
 def native_conductor(o, cos_o: FLOAT, view_eta: FLOAT, n: COLOR, k: COLOR, tint: COLOR, coat_tint: COLOR,
                      coated: FLOAT) -> (COLOR, FLOAT):
-    """A conductor under a coat (or tinted): a glossy lobe whose colour is the Fresnel at the refracted
-    view angle times the tints; approximate = 1 then, 0 where Cycles' conductor closure is exact
-    (no coat, no tint)."""
-    f = fresnel_conductor(o, refracted_cos(o, cos_o, view_eta), n, k)
+    """A conductor under a coat (or tinted): a glossy lobe whose colour is the conductor's Fresnel at
+    the refracted view angle times the tints -- Schlick's form from its normal-incidence reflectance,
+    which under a coat is all but exact (the refracted cosine never nears grazing: (1 - cos_t)^5 <
+    0.002 inside IOR 1.5). approximate = 1 then; 0 where Cycles' conductor closure is exact (no coat,
+    no tint)."""
+    f0 = conductor_albedo(o, n, k, o.color(1.0))
+    m = o.let("m", 1.0 - refracted_cos(o, cos_o, view_eta))
+    m2 = o.let("m2", m * m)
+    f = o.fma(1.0 - f0, m2 * m2 * m, f0)
     t = o.clamp(tint, 0.0, 1.0)
     tinted = o.gt(3.0 - o.channel_sum(t), 1e-6)
     return t * coat_tint * f, o.max(o.clamp(coated, 0.0, 1.0), tinted)
 
 
 @formula
-def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
-    """Directional albedo of a dielectric top's reflection (what Cycles' layer() takes from its LUT):
-    the smooth Fresnel at the view angle."""
-    return fresnel_dielectric(o, cos_o, eta)
+def top_albedo(o, fresnel_o: FLOAT, roughness: FLOAT) -> FLOAT:
+    """Directional albedo of a dielectric top's reflection (what Cycles' layer() takes from its LUT),
+    from its Fresnel at the view angle: the smooth Fresnel."""
+    return o.clamp(fresnel_o, 0.0, 1.0)
 
 
 @formula(outputs=("color", "fac"))
-def native_dielectric_top(o, cos_o: FLOAT, ior: FLOAT, outside_ior: FLOAT, roughness: FLOAT, reflection_tint: COLOR,
-                          coat_tint: COLOR, top_weight: FLOAT) -> (COLOR, FLOAT):
+def native_dielectric_top(o, fresnel_o: FLOAT, roughness: FLOAT, reflection_tint: COLOR, coat_tint: COLOR,
+                          top_weight: FLOAT) -> (COLOR, FLOAT):
     """A dielectric top as a Fresnel mix: (1 - fac) below + fac glossy(color). fac = topMix x the
     top's albedo x its largest tint channel -- Cycles' layer() dims the base by the largest channel
-    too -- and the glossy lobe carries the tint's hue and the coats above."""
-    eta = relative_ior(o, ior, outside_ior)
+    too -- and the glossy lobe carries the tint's hue and the coats above. fresnel_o = F(cos_o, eta)
+    with eta = relative_ior(ior, outside_ior) (Blender's Fresnel node)."""
     t = o.clamp(reflection_tint, 0.0, 1.0)
     m = o.let("m", o.max_channel(t))
-    fac = o.clamp(top_weight, 0.0, 1.0) * top_albedo(o, cos_o, eta, roughness) * m
+    fac = o.clamp(top_weight, 0.0, 1.0) * top_albedo(o, fresnel_o, roughness) * m
     return t / o.max(m, 1e-6) * coat_tint, fac
 
 

@@ -43,7 +43,9 @@ def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorptio
                                               top_ior=top_ior, top_roughness=top_roughness, top_mix=top_mix,
                                               base_is_diffuse=base_is_diffuse)
     cos_o = np.asarray(cos_o, float)
-    return evaluate(F.base_weight, cos_o=cos_o, coating=c, top_mix=top_mix, top_ior=top_ior, outside_ior=outside_ior,
+    eta = evaluate(F.coat_eta, top_ior=top_ior, outside_ior=outside_ior)
+    fresnel_o = evaluate(F.fresnel_dielectric, cos_i=cos_o, eta=np.full(cos_o.shape, eta))
+    return evaluate(F.base_weight, cos_o=cos_o, fresnel_o=fresnel_o, coating=c, top_mix=top_mix, top_ior=top_ior, outside_ior=outside_ior,
                     absorption_color=absorption_color, absorption_radius=absorption_radius, thickness=top_thickness,
                     base_roughness=base_roughness, base_floor=floor, base_is_diffuse=float(base_is_diffuse),
                     base_albedo=base_albedo)
