@@ -3,7 +3,7 @@
 import bpy
 
 from ..core import nodedefs as nd
-from . import groups
+from . import engine, groups
 
 
 def upgrade_groups():
@@ -19,10 +19,19 @@ def _load_post(*_args):
     upgrade_groups()
 
 
+@bpy.app.handlers.persistent
+def _render_init(scene, *_args):
+    # One line per render job (not per frame): a farm log says what rendered the Lama materials.
+    for line in engine.report(scene):
+        print(line, flush=True)
+
+
 def register():
     bpy.app.handlers.load_post.append(_load_post)
+    bpy.app.handlers.render_init.append(_render_init)
 
 
 def unregister():
-    if _load_post in bpy.app.handlers.load_post:
-        bpy.app.handlers.load_post.remove(_load_post)
+    for lst, fn in ((bpy.app.handlers.load_post, _load_post), (bpy.app.handlers.render_init, _render_init)):
+        if fn in lst:
+            lst.remove(fn)

@@ -3,7 +3,7 @@
 import bpy
 
 from ..core import nodedefs as nd
-from . import groups
+from . import engine, groups
 
 
 class LAMA_OT_add_node(bpy.types.Operator):
@@ -41,8 +41,43 @@ def draw_add_menu(self, context):
         self.layout.menu(NODE_MT_lama_add.bl_idname)
 
 
+class NODE_PT_lama(bpy.types.Panel):
+    """The active Lama node: which implementation renders it, what its Auto mode is, what is missing."""
+
+    bl_space_type = "NODE_EDITOR"
+    bl_region_type = "UI"
+    bl_category = "Lama"
+    bl_label = "Lama"
+
+    @classmethod
+    def poll(cls, context):
+        node = getattr(context, "active_node", None)
+        return engine.lama_kind(node) is not None
+
+    def draw(self, context):
+        draw_node_info(self.layout, context.active_node, context.scene)
+
+
+def draw_node_info(layout, node, scene):
+    kind = engine.lama_kind(node)
+    impl, why = engine.implementation(scene)
+    col = layout.column()
+    col.label(text=why, icon="SHADING_RENDERED")
+    if impl == engine.NATIVE:
+        col.label(text="Native: " + engine.NATIVE_DIFFERENCES[kind], icon="INFO")
+    if kind == "layer":
+        mode, reason = engine.resolved_mode(node)
+        label = nd.LAYER.input("mode").item(mode).label
+        if node.inputs["Mode"].default_value == "Auto":
+            col.label(text=f"Auto: {label}" + (f" ({reason})" if reason else ""))
+        missing = [s for s in ("Top", "Base") if not node.inputs[s].is_linked]
+        if missing:
+            col.label(text=f"Connect a Lama output to {' and '.join(missing)}", icon="ERROR")
+    return col
+
+
 HOST_MENU = "NODE_MT_shader_node_add_all"
-CLASSES = (LAMA_OT_add_node, NODE_MT_lama_add)
+CLASSES = (LAMA_OT_add_node, NODE_MT_lama_add, NODE_PT_lama)
 
 
 def register():
