@@ -92,7 +92,9 @@ DOMAINS = {
     "edge_color": lambda n: _colors(n),
     "c": lambda n: _colors(n, extremes=((0, 0, 0), (1, 1, 1), (0.3, 0.6, 0.9))),
     "n": lambda n: _colors(n, 0.05, 3.0, extremes=((0.18, 0.42, 1.37), (1.0, 1.0, 1.0))),
-    "k": lambda n: _colors(n, 0.0, 8.0, extremes=((3.42, 2.35, 1.77), (0.0, 0.0, 0.0))),
+    # a metal's k, also divided by a coat's IOR; toward k = 0 with n < 1 the conductor's Fresnel has a
+    # critical angle where float32 cannot hold 1e-5
+    "k": lambda n: _colors(n, 0.2, 8.0, extremes=((3.42, 2.35, 1.77), (0.2, 0.2, 0.2))),
     "extinction": lambda n: _colors(n, 0.0, 8.0),
     "normal_input": lambda n: _unit_vectors(n, zero=True),
     "geometric_normal": lambda n: _unit_vectors(n),

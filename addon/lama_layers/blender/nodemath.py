@@ -245,10 +245,21 @@ class NodeOps:
 
     # -- conditions ---------------------------------------------------------------------------
     def lt(self, a, b):
+        self._float_only("lt", a, b)
         return self._math("LESS_THAN", a, b)
 
     def gt(self, a, b):
+        self._float_only("gt", a, b)
         return self._math("GREATER_THAN", a, b)
+
+    def _float_only(self, op, *xs):
+        if any(_vec(x) for x in xs):
+            raise TypeError(f"o.{op} compares floats; use o.positive for a per-channel condition")
+
+    def positive(self, x):
+        if _vec(x):  # max(sign(x), 0): 1 where x > 0, else 0, per channel
+            return self._vmath("MAXIMUM", self._vmath("SIGN", x), (0.0, 0.0, 0.0))
+        return self._math("GREATER_THAN", x, 0.0)
 
     def select(self, cond, a, b):
         return self._mix(b, a, cond)

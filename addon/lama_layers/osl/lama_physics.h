@@ -248,16 +248,27 @@ vector lama_seen_normal(vector base_normal, vector geometric_normal, float view_
     return (view_eta > 1.0001) ? (length(above_normal) > 1e-06) ? normalize(base_normal + ((1.0 - (1.0 / max(view_eta, 1.0))) * (normalize(above_normal) - geometric_normal))) : base_normal : base_normal;
 }
 
-// Unpolarised Fresnel reflectance of a conductor of complex IOR n + ik (relative to the medium
-// above): the common closed form that assumes n^2 + k^2 >> sin^2.
+// Unpolarised Fresnel reflectance of a conductor of complex IOR n + ik relative to the medium
+// above, exact (Born & Wolf 14.4.1; pbrt-v4's FrComplex): with sqrt(eta^2 - sin^2) = u + iv,
+//     R_s = |cos - (u + iv)|^2 / |cos + (u + iv)|^2,
+//     R_p = |eta^2 cos - (u + iv)|^2 / |eta^2 cos + (u + iv)|^2,  eta^2 = n^2 - k^2 + 2ink.
+// (The common closed form that assumes n^2 + k^2 >> 1 is off by 0.02 for gold's blue under a coat,
+// where n, k are divided by the coat's IOR: n 0.62, k 0.80 at IOR 2.2.)
 color lama_fresnel_conductor(float cos_i, color n, color k)
 {
     float c = clamp(cos_i, 0.0, 1.0);
-    float c2 = c * c;
-    color t0 = (n * n) + (k * k);
-    color t1 = t0 * c2;
-    color nc2 = (2.0 * c) * n;
-    return 0.5 * ((((t0 - nc2) + c2) / ((t0 + nc2) + c2)) + (((t1 - nc2) + 1.0) / ((t1 + nc2) + 1.0)));
+    color re = (n * n) - (k * k);
+    color im = (2.0 * n) * k;
+    color a = re - (1.0 - (c * c));
+    color t = sqrt((a * a) + (im * im));
+    color im2 = (0.5 * im) * im;
+    color u2 = mix(im2 / max(t - a, 1e-30), 0.5 * (t + a), step(1e-38, a));
+    color v2 = mix(0.5 * (t - a), im2 / max(t + a, 1e-30), step(1e-38, a));
+    color u = sqrt(u2);
+    color v = sqrt(v2);
+    color p_re = re * c;
+    color p_im = im * c;
+    return 0.5 * (((((c - u) * (c - u)) + v2) / max(((c + u) * (c + u)) + v2, 1e-12)) + ((((p_re - u) * (p_re - u)) + ((p_im - v) * (p_im - v))) / max(((p_re + u) * (p_re + u)) + ((p_im + v) * (p_im + v)), 1e-12)));
 }
 
 // A conductor's n, k relative to the medium above it (pbrt-v4's CoatedConductor divides by the

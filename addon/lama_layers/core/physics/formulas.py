@@ -281,15 +281,29 @@ def seen_normal(o, base_normal: VECTOR, geometric_normal: VECTOR, view_eta: FLOA
 
 @formula
 def fresnel_conductor(o, cos_i: FLOAT, n: COLOR, k: COLOR) -> COLOR:
-    """Unpolarised Fresnel reflectance of a conductor of complex IOR n + ik (relative to the medium
-    above): the common closed form that assumes n^2 + k^2 >> sin^2."""
+    """Unpolarised Fresnel reflectance of a conductor of complex IOR n + ik relative to the medium
+    above, exact (Born & Wolf 14.4.1; pbrt-v4's FrComplex): with sqrt(eta^2 - sin^2) = u + iv,
+        R_s = |cos - (u + iv)|^2 / |cos + (u + iv)|^2,
+        R_p = |eta^2 cos - (u + iv)|^2 / |eta^2 cos + (u + iv)|^2,  eta^2 = n^2 - k^2 + 2ink.
+    (The common closed form that assumes n^2 + k^2 >> 1 is off by 0.02 for gold's blue under a coat,
+    where n, k are divided by the coat's IOR: n 0.62, k 0.80 at IOR 2.2.)"""
     c = o.let("c", o.clamp(cos_i, 0.0, 1.0))
-    c2 = o.let("c2", c * c)
-    t0 = o.let("t0", n * n + k * k)
-    t1 = o.let("t1", t0 * c2)
-    nc2 = o.let("nc2", 2.0 * c * n)
-    rs = (t0 - nc2 + c2) / (t0 + nc2 + c2)
-    rp = (t1 - nc2 + 1.0) / (t1 + nc2 + 1.0)
+    re = o.let("re", n * n - k * k)  # Re(eta^2)
+    im = o.let("im", 2.0 * n * k)  # Im(eta^2)
+    a = o.let("a", re - (1.0 - c * c))
+    t = o.let("t", o.sqrt(a * a + im * im))
+    # u^2 = (t + a) / 2, v^2 = (t - a) / 2; the one that cancels is taken as im^2 / (4 u^2) instead
+    positive = o.positive(a)
+    im2 = o.let("im2", 0.5 * im * im)
+    u2 = o.let("u2", o.select(positive, 0.5 * (t + a), im2 / o.max(t - a, 1e-30)))
+    v2 = o.let("v2", o.select(positive, im2 / o.max(t + a, 1e-30), 0.5 * (t - a)))
+    u = o.let("u", o.sqrt(u2))
+    v = o.let("v", o.sqrt(v2))
+    rs = ((c - u) * (c - u) + v2) / o.max((c + u) * (c + u) + v2, 1e-12)
+    p_re = o.let("p_re", re * c)
+    p_im = o.let("p_im", im * c)
+    rp = ((p_re - u) * (p_re - u) + (p_im - v) * (p_im - v)) / o.max((p_re + u) * (p_re + u) + (p_im + v) * (p_im + v),
+                                                                    1e-12)
     return 0.5 * (rs + rp)
 
 

@@ -16,7 +16,7 @@ So each formula is written once. The rules that keep the three backends equal
 (the parity test checks them to 1e-5):
 
 * conditionals go through ``o.select(cond, a, b)`` with a condition made by
-  ``o.lt`` / ``o.gt`` (never a Python ``if`` on a value);
+  ``o.lt`` / ``o.gt`` on floats or ``o.positive`` per channel (never a Python ``if`` on a value);
 * nothing relies on what a backend does outside its domain: divide only by
   what is kept away from 0, take ``o.sqrt`` / ``o.pow`` / ``o.log`` of what is
   kept >= 0 (Blender's Math node answers 0 where numpy answers inf or NaN);
@@ -148,6 +148,10 @@ class NumpyOps:
 
     def select(self, cond, a, b):
         return np.where(cond, a, b)
+
+    def positive(self, x):
+        """1 where x > 0 else 0, per channel for a colour (a condition for select)."""
+        return np.greater(x, 0.0)
 
     # -- colours and vectors --------------------------------------------------------
     def color(self, x):

@@ -218,14 +218,25 @@ class OslOps:
         return a * b + c
 
     # -- conditions ----------------------------------------------------------------------
+    def _float_only(self, op, *xs):
+        if any(kind_of(x) != FLOAT for x in xs):
+            raise TypeError(f"o.{op} compares floats; use o.positive for a per-channel condition")
+
     def lt(self, a, b):
+        self._float_only("lt", a, b)
         return Sym(f"{wrap(a)} < {wrap(b)}", FLOAT)
 
     def gt(self, a, b):
+        self._float_only("gt", a, b)
         return Sym(f"{wrap(a)} > {wrap(b)}", FLOAT)
+
+    def positive(self, x):
+        return fn("step", kind_of(x), 1e-38, x)  # step(edge, x): 0 below edge, 1 from it
 
     def select(self, cond, a, b):
         kind = _widest(kind_of(a), kind_of(b))
+        if kind_of(cond) != FLOAT:  # a per-channel condition (o.positive): 0 or 1 per channel
+            return fn("mix", kind, Sym(self._typed(b, kind), kind), Sym(self._typed(a, kind), kind), cond)
         return Sym(f"{wrap(cond)} ? {self._typed(a, kind)} : {self._typed(b, kind)}", kind)
 
     # -- colours and vectors -----------------------------------------------------------------
