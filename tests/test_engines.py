@@ -56,11 +56,13 @@ def test_01_native_renders_close_to_osl_in_svm(scene, tmp_exr, name):
 
 def test_02_every_node_renders_in_eevee(scene, tmp_exr):
     """EEVEE (the viewport's Material Preview): nothing black, and no further from Cycles than a Principled
-    coat control is, plus a margin (EEVEE's own approximations: split-sum lighting, one closure per lobe)."""
+    coat control is, plus a margin. Lit by an environment, as Material Preview is: EEVEE's mirror
+    reflections of a small lamp are its weak spot (measured: a smooth coat's highlight of the probe's
+    0.2 m lamp comes out 8-14 % off, whatever the material; docs/engines.md)."""
     from lama_layers import api
 
-    def pair(mat):  # EEVEE's soft shadows and lighting need a few more samples than the Cycles probes
-        return [_render(scene, tmp_exr, mat, b, "highlight", resolution=48, samples=32) for b in ("osl", "eevee")]
+    def pair(mat):  # EEVEE's lighting needs a few more samples than the Cycles probes
+        return [_render(scene, tmp_exr, mat, b, "furnace", resolution=48, samples=32) for b in ("osl", "eevee")]
 
     cyc, eev = pair(_principled_coat())
     m = _inside(48)
