@@ -1,5 +1,5 @@
 """Shared fixtures. Unit tests never import bpy; bpy/render tests get a
-freshly reset Blender with the add-on registered (CONVENTIONS: autouse reset)."""
+freshly reset Blender with the add-on registered."""
 
 import os
 import sys

@@ -308,7 +308,7 @@ def _cos_view(b, normal, incoming, x, y):
 def _build_material(tree, kind):
     nodedef = nd.NODES[kind]
     b = _Builder(tree)
-    _interface(tree, nodedef)  # before anything links to the group input (DESIGN.md quirk)
+    _interface(tree, nodedef)  # before anything links to the group input (docs/architecture.md, quirks)
     gin = b.node("NodeGroupInput", -1800, 0)
     gout = b.node("NodeGroupOutput", 2200, 0)
     inp = {i.key: gin.outputs[i.label] for i in nodedef.inputs}
