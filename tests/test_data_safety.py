@@ -151,7 +151,8 @@ def test_05_auto_over_a_diffuse_is_fresnel_blend_in_a_fresh_file(blender, tmp_pa
     assert engine.resolved_mode(layer) == ("ROUGH_COATING", "the base is not diffuse")
     rc = api.build_material("rc", specs.Layer(top=coat, base=specs.Conductor(), mode="ROUGH_COATING",
                                               top_thickness=1.0))
-    assert np.abs(_render(blender, auto, str(tmp_path / "a2.exr")) - _render(blender, rc, str(tmp_path / "r.exr"))).max() < 1e-6
+    relinked = _render(blender, auto, str(tmp_path / "a2.exr"))
+    assert np.abs(relinked - _render(blender, rc, str(tmp_path / "r.exr"))).max() < 1e-6
 
 
 class _Layout:

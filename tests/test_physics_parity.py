@@ -210,12 +210,12 @@ def test_07_blenders_fresnel_node_is_the_formula_at_the_view_angle(blender, scen
         mat = blender.data.materials.new(f"fresnel {eta} {use_node}")
         tree = mat.node_tree
         tree.nodes.clear()
-        b = groups._Builder(tree)
+        b = groups.Builder(tree)
         if use_node:
-            f = groups._fresnel_view(b, eta, None, 0, 0)
+            f = groups.fresnel_view(b, eta, None, 0, 0)
         else:
-            ng, incoming = groups._view(b, None, 0, 0)
-            f = nodemath.call_formula(tree, F.fresnel_dielectric, [groups._cos_view(b, ng, incoming, 0, 0), eta])
+            ng, incoming = groups.view(b, None, 0, 0)
+            f = nodemath.call_formula(tree, F.fresnel_dielectric, [groups.cos_view(b, ng, incoming, 0, 0), eta])
         em = b.node("ShaderNodeEmission", 400, 0)
         b.link(f, em.inputs["Color"])
         out = b.node("ShaderNodeOutputMaterial", 600, 0)

@@ -118,7 +118,7 @@ def _copyable(v):
 # -- building blocks --------------------------------------------------------------------------------------
 
 
-class _Builder:
+class Builder:
     """Small helpers over one tree under construction."""
 
     def __init__(self, tree):
@@ -215,7 +215,7 @@ def _zone(b, x, y, width):
     return cin, cout
 
 
-def _evaluate(b, closure_socket, x, y, situation=None, label=None):
+def evaluate(b, closure_socket, x, y, situation=None, label=None):
     """An Evaluate Closure node with the protocol signature; ``situation`` maps input name -> socket/value
     (the rest keep the protocol's defaults)."""
     ev = b.node("NodeEvaluateClosure", x, y, label=label)
@@ -251,7 +251,7 @@ def _bundle(b, x, y, values):
     return cb.outputs[0]
 
 
-def _separate(b, bundle_socket, x, y, label):
+def separate(b, bundle_socket, x, y, label):
     sb = b.node("NodeSeparateBundle", x, y, label=label)
     for f in protocol.bundle_fields():
         sb.bundle_items.new(_ITEM[f.socket], f.name)
@@ -276,16 +276,16 @@ def _outputs(b, gout, zone_out, meta, x, y):
     values.update(meta)
     bundle = _bundle(b, x, y, values)
     b.links.new(bundle, gout.inputs[protocol.OUTPUT_LAMA])
-    b.links.new(_evaluate(b, zone_out, x, y - 500, label="in air"), gout.inputs[protocol.OUTPUT_BSDF])
+    b.links.new(evaluate(b, zone_out, x, y - 500, label="in air"), gout.inputs[protocol.OUTPUT_BSDF])
 
 
-def _view(b, cin, x, y):
+def view(b, cin, x, y):
     """(geometric normal, incoming) of the shading point, from a Geometry node inside a zone."""
     geo = b.node("ShaderNodeNewGeometry", x, y)
     return geo.outputs["Normal"], geo.outputs["Incoming"]
 
 
-def _fresnel_view(b, eta, normal, x, y):
+def fresnel_view(b, eta, normal, x, y):
     """Blender's Fresnel node: F(view cosine, eta) in one node, where ``fresnel_dielectric`` is twenty
     (the same formula, Walter et al. 2007; tests/test_engines.py ties them)."""
     fr = b.node("ShaderNodeFresnel", x, y)
@@ -295,7 +295,7 @@ def _fresnel_view(b, eta, normal, x, y):
     return fr.outputs[0]
 
 
-def _cos_view(b, normal, incoming, x, y):
+def cos_view(b, normal, incoming, x, y):
     d = b.node("ShaderNodeVectorMath", x, y, operation="DOT_PRODUCT")
     b.link(normal, d.inputs[0])
     b.link(incoming, d.inputs[1])
@@ -307,7 +307,7 @@ def _cos_view(b, normal, incoming, x, y):
 
 def _build_material(tree, kind):
     nodedef = nd.NODES[kind]
-    b = _Builder(tree)
+    b = Builder(tree)
     _interface(tree, nodedef)  # before anything links to the group input (docs/architecture.md, quirks)
     gin = b.node("NodeGroupInput", -1800, 0)
     gout = b.node("NodeGroupOutput", 2200, 0)
@@ -397,7 +397,7 @@ def _nk_bundle(b, n, k, x, y):
 
 
 def _seen_normal(b, s, params, x, y):
-    ng, incoming = _view(b, None, x, y)
+    ng, incoming = view(b, None, x, y)
     n = b.formula(F.shading_normal, [params.get("Normal"), ng], x + 200, y)
     nb = b.formula(F.seen_normal, [n, ng, s["view_eta"], s["above_normal"]], x + 400, y)
     return nb, incoming
@@ -428,7 +428,7 @@ def _native_conductor(b, s, params, x, y):
     n, k = b.formula(F.conductor_under, [params["n"], params["k"], s["outside_ior"]], x, y - 300)
     a = b.formula(F.seen_alpha, [params["roughness"], s["roughness_floor"], s["view_eta"]], x, y - 500)
     r = b.math("SQRT", a, None, x + 200, y - 500)
-    cos_o = _cos_view(b, nb, incoming, x + 600, y - 150)
+    cos_o = cos_view(b, nb, incoming, x + 600, y - 150)
     # Uncoated and untinted: Cycles' own conductor closure, as the OSL branch.
     exact = b.node("ShaderNodeBsdfMetallic", x + 900, y, distribution="MULTI_GGX", fresnel_type="PHYSICAL_CONDUCTOR")
     b.link(n, exact.inputs["IOR"])
@@ -452,7 +452,7 @@ def _native_dielectric(b, s, params, x, y):
     r = b.math("SQRT", a, None, x + 200, y - 500)
     # as a top: a glossy reflection mixed over below by its albedo
     eta = b.formula(F.relative_ior, [params["ior"], s["outside_ior"]], x + 200, y - 400)
-    fresnel = _fresnel_view(b, eta, nb, x + 400, y - 400)
+    fresnel = fresnel_view(b, eta, nb, x + 400, y - 400)
     top_color, top_fac = b.formula(F.native_dielectric_top,
                                    [fresnel, params["roughness"], params["reflection_tint"], s["coat_tint"],
                                     s["top_weight"]], x + 600, y - 400)
@@ -488,12 +488,12 @@ _NATIVE = {"diffuse": _native_diffuse, "conductor": _native_conductor, "dielectr
 
 def _build_layer(tree, kind="layer"):
     nodedef = nd.LAYER
-    b = _Builder(tree)
+    b = Builder(tree)
     _interface(tree, nodedef)
     gin = b.node("NodeGroupInput", -2200, 0)
     gout = b.node("NodeGroupOutput", 2400, 0)
-    top = _separate(b, gin.outputs["Top"], -1900, 600, "top")
-    base = _separate(b, gin.outputs["Base"], -1900, -600, "base")
+    top = separate(b, gin.outputs["Top"], -1900, 600, "top")
+    base = separate(b, gin.outputs["Base"], -1900, -600, "base")
     mix, thickness = gin.outputs["Top Mix"], gin.outputs["Top Thickness"]
     # The mode as two numbers (nodedefs.MODE_FLAGS): coating (Rough/Smooth Coating) and rough (Rough
     # Coating). Auto is Lama's rule (nodedefs.auto_mode), computed from the base's metadata: constant once
@@ -521,10 +521,10 @@ def _build_layer(tree, kind="layer"):
                                s["above_normal"], s["coated"], top.outputs["ior"], top.outputs["roughness"],
                                top.outputs["normal"], top.outputs["absorption_color"],
                                top.outputs["absorption_radius"], thickness], -700, y + 200, label="base situation")
-        ng, incoming = _view(b, cin, -900, y - 300)
-        cos_o = _cos_view(b, ng, incoming, -700, y - 300)
+        ng, incoming = view(b, cin, -900, y - 300)
+        cos_o = cos_view(b, ng, incoming, -700, y - 300)
         eta = b.formula(F.coat_eta, [top.outputs["ior"], s["outside_ior"]], -900, y - 500)
-        fresnel = _fresnel_view(b, eta, None, -700, y - 500)
+        fresnel = fresnel_view(b, eta, None, -700, y - 500)
         weight = b.formula(F.base_weight, [cos_o, fresnel, coating, mix, top.outputs["ior"], s["outside_ior"],
                                            top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness,
                                            base.outputs["roughness"], floor, base.outputs["is_diffuse"],
@@ -532,12 +532,12 @@ def _build_layer(tree, kind="layer"):
         tint = b.node("ShaderNodeVectorMath", -150, y - 300, operation="MULTIPLY", label="base tint")
         b.links.new(s["coat_tint"], tint.inputs[0])
         b.links.new(weight, tint.inputs[1])
-        below = _evaluate(b, base.outputs[child], 200, y, {
+        below = evaluate(b, base.outputs[child], 200, y, {
             "outside_ior": ior, "roughness_floor": floor, "view_eta": view_eta, "above_normal": above,
             "coated": coated, "coat_tint": tint.outputs[0], "as_top": s["as_top"], "top_weight": s["top_weight"],
             "below": s["below"]}, label="base under the top")
         top_weight = b.math("MULTIPLY", mix, s["top_weight"], 400, y + 300)
-        result = _evaluate(b, top.outputs[child], 800, y + 200, {
+        result = evaluate(b, top.outputs[child], 800, y + 200, {
             "outside_ior": s["outside_ior"], "roughness_floor": s["roughness_floor"], "view_eta": s["view_eta"],
             "above_normal": s["above_normal"], "coated": s["coated"], "coat_tint": s["coat_tint"], "as_top": 1.0,
             "top_weight": top_weight, "below": below}, label="top, over the base")
@@ -560,6 +560,6 @@ def _build_layer(tree, kind="layer"):
     }
     bundle = _bundle(b, 2100, 400, meta)
     b.links.new(bundle, gout.inputs[protocol.OUTPUT_LAMA])
-    b.links.new(_evaluate(b, builds[protocol.build_name(0)], 2100, -200, label="in air"),
+    b.links.new(evaluate(b, builds[protocol.build_name(0)], 2100, -200, label="in air"),
                 gout.inputs[protocol.OUTPUT_BSDF])
     _set_menu_defaults(tree, nodedef)

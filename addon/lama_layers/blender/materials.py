@@ -97,7 +97,7 @@ def build_material(name, spec, outside_ior=1.0):
 
 def evaluate_under(tree, lama_socket, outside_ior, location=(300, -200)):
     """The shader of a Lama bundle evaluated under a medium of IOR ``outside_ior``."""
-    b = groups._Builder(tree)
-    sep = groups._separate(b, lama_socket, location[0], location[1], "Lama")
-    return groups._evaluate(b, sep.outputs[protocol.build_name(0)], location[0] + 200, location[1],
+    b = groups.Builder(tree)
+    sep = groups.separate(b, lama_socket, location[0], location[1], "Lama")
+    return groups.evaluate(b, sep.outputs[protocol.build_name(0)], location[0] + 200, location[1],
                             {"outside_ior": outside_ior}, label=f"under IOR {outside_ior:g}")

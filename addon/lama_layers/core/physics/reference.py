@@ -1,7 +1,7 @@
 """The numpy reference: the formulas evaluated on numpy arrays, with the layer's mode resolved.
 
 ``evaluate(formula, **inputs)`` runs any formula; the helpers below compose
-them as a Lama Layer does (``blender.groups._build_layer``), so tests and the
+them as a Lama Layer does (``blender.groups``, the layer builder), so tests and the
 lab ask "what weight does Rough Coating put on this base" in one call.
 """
 
@@ -45,7 +45,7 @@ def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorptio
     cos_o = np.asarray(cos_o, float)
     eta = evaluate(F.coat_eta, top_ior=top_ior, outside_ior=outside_ior)
     fresnel_o = evaluate(F.fresnel_dielectric, cos_i=cos_o, eta=np.full(cos_o.shape, eta))
-    return evaluate(F.base_weight, cos_o=cos_o, fresnel_o=fresnel_o, coating=c, top_mix=top_mix, top_ior=top_ior, outside_ior=outside_ior,
-                    absorption_color=absorption_color, absorption_radius=absorption_radius, thickness=top_thickness,
-                    base_roughness=base_roughness, base_floor=floor, base_is_diffuse=float(base_is_diffuse),
-                    base_albedo=base_albedo)
+    return evaluate(F.base_weight, cos_o=cos_o, fresnel_o=fresnel_o, coating=c, top_mix=top_mix, top_ior=top_ior,
+                    outside_ior=outside_ior, absorption_color=absorption_color, absorption_radius=absorption_radius,
+                    thickness=top_thickness, base_roughness=base_roughness, base_floor=floor,
+                    base_is_diffuse=float(base_is_diffuse), base_albedo=base_albedo)
