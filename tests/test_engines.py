@@ -117,3 +117,6 @@ def test_04_usd_export_with_materialx_runs(blender, scene, tmp_path):
     assert blender.ops.wm.usd_export(filepath=path, generate_materialx_network=True) == {"FINISHED"}
     text = open(path, encoding="utf-8").read()
     assert "coated_gold" in text or "coated gold" in text
+    # what it writes is the native implementation (closures and bundles inlined; OSL has no translation)
+    for node in ("ND_conductor_bsdf", "ND_dielectric_bsdf", "ND_mix_bsdf"):
+        assert node in text, node
