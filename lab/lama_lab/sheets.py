@@ -1,104 +1,139 @@
-"""Contact sheets, difference images and PNG files in plain numpy (bpy-free).
+"""Contact sheets, difference images and PNG files of the lab (no bpy).
 
-Labels are drawn with a built-in 5x7 bitmap font so sheets need no font
-file or imaging library; PNGs are written with ``zlib`` (PNG spec, W3C
-2003: IHDR, one IDAT of filter-type-0 scanlines, IEND). All images here are
+Text and layout are drawn with Pillow (pinned in requirements.txt) in the fonts Blender ships
+inside the bpy wheel (``bpy/<X.Y>/datafiles/fonts``): Inter, Blender's UI font, for Latin, Greek
+and Cyrillic, then the Noto families (CJK, Arabic, Hebrew, Devanagari, Thai ...), DejaVu and the
+symbol and emoji fonts as per-character fallbacks, so a label takes any Unicode name. Without the
+bpy wheel, Pillow's built-in scalable font is used (Latin only). PNG files are read and written
+through OpenImageIO (:mod:`lama_lab.images`: checked, atomic writes). All images here are
 display-encoded uint8 RGB unless a function says it takes linear values.
 """
 
-import struct
-import zlib
+import os
+from functools import lru_cache
 
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
+from . import images
 from .metrics import linear_to_srgb, luminance
 
-# 5x7 glyphs, one string of 7 rows of 5 columns per character ("#" = ink).
-_GLYPHS = {
-    " ": ".....\n.....\n.....\n.....\n.....\n.....\n.....",
-    "A": ".###.\n#...#\n#...#\n#####\n#...#\n#...#\n#...#",
-    "B": "####.\n#...#\n#...#\n####.\n#...#\n#...#\n####.",
-    "C": ".###.\n#...#\n#....\n#....\n#....\n#...#\n.###.",
-    "D": "####.\n#...#\n#...#\n#...#\n#...#\n#...#\n####.",
-    "E": "#####\n#....\n#....\n####.\n#....\n#....\n#####",
-    "F": "#####\n#....\n#....\n####.\n#....\n#....\n#....",
-    "G": ".###.\n#...#\n#....\n#.###\n#...#\n#...#\n.####",
-    "H": "#...#\n#...#\n#...#\n#####\n#...#\n#...#\n#...#",
-    "I": ".###.\n..#..\n..#..\n..#..\n..#..\n..#..\n.###.",
-    "J": "..###\n...#.\n...#.\n...#.\n#..#.\n#..#.\n.##..",
-    "K": "#...#\n#..#.\n#.#..\n##...\n#.#..\n#..#.\n#...#",
-    "L": "#....\n#....\n#....\n#....\n#....\n#....\n#####",
-    "M": "#...#\n##.##\n#.#.#\n#.#.#\n#...#\n#...#\n#...#",
-    "N": "#...#\n#...#\n##..#\n#.#.#\n#..##\n#...#\n#...#",
-    "O": ".###.\n#...#\n#...#\n#...#\n#...#\n#...#\n.###.",
-    "P": "####.\n#...#\n#...#\n####.\n#....\n#....\n#....",
-    "Q": ".###.\n#...#\n#...#\n#...#\n#.#.#\n#..#.\n.##.#",
-    "R": "####.\n#...#\n#...#\n####.\n#.#..\n#..#.\n#...#",
-    "S": ".####\n#....\n#....\n.###.\n....#\n....#\n####.",
-    "T": "#####\n..#..\n..#..\n..#..\n..#..\n..#..\n..#..",
-    "U": "#...#\n#...#\n#...#\n#...#\n#...#\n#...#\n.###.",
-    "V": "#...#\n#...#\n#...#\n#...#\n#...#\n.#.#.\n..#..",
-    "W": "#...#\n#...#\n#...#\n#.#.#\n#.#.#\n#.#.#\n.#.#.",
-    "X": "#...#\n#...#\n.#.#.\n..#..\n.#.#.\n#...#\n#...#",
-    "Y": "#...#\n#...#\n.#.#.\n..#..\n..#..\n..#..\n..#..",
-    "Z": "#####\n....#\n...#.\n..#..\n.#...\n#....\n#####",
-    "0": ".###.\n#...#\n#..##\n#.#.#\n##..#\n#...#\n.###.",
-    "1": "..#..\n.##..\n..#..\n..#..\n..#..\n..#..\n.###.",
-    "2": ".###.\n#...#\n....#\n...#.\n..#..\n.#...\n#####",
-    "3": "#####\n...#.\n..#..\n...#.\n....#\n#...#\n.###.",
-    "4": "...#.\n..##.\n.#.#.\n#..#.\n#####\n...#.\n...#.",
-    "5": "#####\n#....\n####.\n....#\n....#\n#...#\n.###.",
-    "6": "..##.\n.#...\n#....\n####.\n#...#\n#...#\n.###.",
-    "7": "#####\n....#\n...#.\n..#..\n.#...\n.#...\n.#...",
-    "8": ".###.\n#...#\n#...#\n.###.\n#...#\n#...#\n.###.",
-    "9": ".###.\n#...#\n#...#\n.####\n....#\n...#.\n.##..",
-    ".": ".....\n.....\n.....\n.....\n.....\n.##..\n.##..",
-    ",": ".....\n.....\n.....\n.....\n.##..\n..#..\n.#...",
-    ":": ".....\n.##..\n.##..\n.....\n.##..\n.##..\n.....",
-    "-": ".....\n.....\n.....\n#####\n.....\n.....\n.....",
-    "+": ".....\n..#..\n..#..\n#####\n..#..\n..#..\n.....",
-    "=": ".....\n.....\n#####\n.....\n#####\n.....\n.....",
-    "_": ".....\n.....\n.....\n.....\n.....\n.....\n#####",
-    "/": "....#\n....#\n...#.\n..#..\n.#...\n#....\n#....",
-    "(": "...#.\n..#..\n.#...\n.#...\n.#...\n..#..\n...#.",
-    ")": ".#...\n..#..\n...#.\n...#.\n...#.\n..#..\n.#...",
-    "%": "##..#\n##..#\n...#.\n..#..\n.#...\n#..##\n#..##",
-    "<": "...#.\n..#..\n.#...\n#....\n.#...\n..#..\n...#.",
-    ">": ".#...\n..#..\n...#.\n....#\n...#.\n..#..\n.#...",
-    "?": ".###.\n#...#\n....#\n...#.\n..#..\n.....\n..#..",
-    "'": "..#..\n..#..\n.#...\n.....\n.....\n.....\n.....",
-}
-GLYPH_W, GLYPH_H = 5, 7
-_FONT = {ch: np.array([[c == "#" for c in row] for row in g.split("\n")], dtype=bool) for ch, g in _GLYPHS.items()}
+# -- fonts ------------------------------------------------------------------------------------------
+
+PRIMARY_FONT = "Inter.woff2"
+# Tried in order for a character the primary font lacks.
+FALLBACK_FONTS = (
+    "DejaVuSansMono.woff2",
+    "Noto Sans CJK Regular.woff2",
+    "NotoSansArabic-VariableFont_wdth,wght.woff2",
+    "NotoSansHebrew-Regular.woff2",
+    "NotoSansDevanagari-Regular.woff2",
+    "NotoSansBengali-VariableFont_wdth,wght.woff2",
+    "NotoSansThai-VariableFont_wdth,wght.woff2",
+    "NotoSansArmenian-VariableFont_wdth,wght.woff2",
+    "NotoSansGeorgian-VariableFont_wdth,wght.woff2",
+    "NotoSansEthiopic-Regular.woff2",
+    "NotoSansGujarati-Regular.woff2",
+    "NotoSansGurmukhi-VariableFont_wdth,wght.woff2",
+    "NotoSansKannada-VariableFont_wdth,wght.woff2",
+    "NotoSansKhmer-VariableFont_wdth,wght.woff2",
+    "NotoSansMalayalam-VariableFont_wdth,wght.woff2",
+    "NotoSansMyanmar-Regular.woff2",
+    "NotoSansTamil-VariableFont_wdth,wght.woff2",
+    "NotoSansTelugu-VariableFont_wdth,wght.woff2",
+    "NotoSansJavanese-Regular.woff2",
+    "NotoSansMath-Regular.woff2",
+    "NotoSansSymbols-VariableFont_wght.woff2",
+    "NotoSansSymbols2-Regular.woff2",
+    "NotoEmoji-VariableFont_wght.woff2",
+)
+_NO_GLYPH = "\U0010fffd"  # a private-use code point no font maps: its mask is the font's .notdef
 
 
-def text_mask(text, scale=1):
-    """Boolean ink mask of ``text`` (upper-cased; unknown characters print as '?')."""
-    text = text.upper()
-    h, w = GLYPH_H, len(text) * (GLYPH_W + 1) - 1 if text else 0
-    out = np.zeros((h, max(w, 0)), dtype=bool)
-    for i, ch in enumerate(text):
-        out[:, i * (GLYPH_W + 1): i * (GLYPH_W + 1) + GLYPH_W] = _FONT.get(ch, _FONT["?"])
-    if scale > 1:
-        out = out.repeat(scale, axis=0).repeat(scale, axis=1)
-    return out
+@lru_cache(maxsize=1)
+def font_folder():
+    """Blender's font folder inside the bpy wheel, or None (then Pillow's built-in font is used)."""
+    folder = images.blender_datafiles("fonts")
+    return folder if folder and os.path.isfile(os.path.join(folder, PRIMARY_FONT)) else None
 
 
-def draw_text(img, text, x, y, color=(255, 255, 255), scale=1):
-    """Draw ``text`` into uint8 ``img`` with its top-left corner at (x, y); clips at the edges."""
-    m = text_mask(text, scale)
-    h, w = m.shape
-    y0, x0 = max(y, 0), max(x, 0)
-    y1, x1 = min(y + h, img.shape[0]), min(x + w, img.shape[1])
-    if y1 <= y0 or x1 <= x0:
-        return img
-    sub = m[y0 - y:y1 - y, x0 - x:x1 - x]
-    img[y0:y1, x0:x1][sub] = color
-    return img
+@lru_cache(maxsize=256)
+def _font(name, size, bold=False):
+    folder = font_folder()
+    if name is None or folder is None:
+        return ImageFont.load_default(size)
+    font = ImageFont.truetype(os.path.join(folder, name), size)
+    if bold:
+        try:
+            font.set_variation_by_name("Bold")
+        except (OSError, ValueError):
+            pass  # not a variable font
+    return font
 
 
-def text_width(text, scale=1):
-    return max(0, len(text) * (GLYPH_W + 1) - 1) * scale
+@lru_cache(maxsize=4096)
+def _has_glyph(name, ch):
+    font = _font(name, 16)
+    mask, tofu = font.getmask(ch), font.getmask(_NO_GLYPH)
+    return not (mask.size == tofu.size and bytes(mask) == bytes(tofu))
+
+
+def _font_name_for(ch):
+    if font_folder() is None:
+        return None
+    if ch.isspace() or not ch.isprintable() or _has_glyph(PRIMARY_FONT, ch):
+        return PRIMARY_FONT
+    for name in FALLBACK_FONTS:
+        if os.path.isfile(os.path.join(font_folder(), name)) and _has_glyph(name, ch):
+            return name
+    return PRIMARY_FONT  # nothing has it: the primary font's .notdef box shows where
+
+
+def _runs(text):
+    """[(font name, text)]: consecutive characters set in the same font."""
+    runs = []
+    for ch in text:
+        name = _font_name_for(ch)
+        if runs and runs[-1][0] == name:
+            runs[-1][1] += ch
+        else:
+            runs.append([name, ch])
+    return [(n, t) for n, t in runs]
+
+
+def text_width(text, size=12, bold=False):
+    """Width in pixels of one line of ``text`` at ``size`` pixels."""
+    return int(round(sum(_font(n, size, bold and n == PRIMARY_FONT).getlength(t) for n, t in _runs(text))))
+
+
+def line_height(size):
+    ascent, descent = _font(PRIMARY_FONT if font_folder() else None, size).getmetrics()
+    return ascent + descent
+
+
+def draw_text(draw, x, y, text, size=12, fill=(235, 235, 235), bold=False):
+    """Draw one line of ``text`` with its top-left corner at (x, y) on a Pillow ``ImageDraw``."""
+    ascent, _ = _font(PRIMARY_FONT if font_folder() else None, size).getmetrics()
+    for name, run in _runs(text):
+        font = _font(name, size, bold and name == PRIMARY_FONT)
+        draw.text((x, y + ascent), run, font=font, fill=tuple(fill), anchor="ls")
+        x += font.getlength(run)
+    return x
+
+
+def fit_text(text, size, width, min_size=None):
+    """(text, size): ``text`` at ``size`` or smaller (to ``min_size``) to fit ``width``, else cut with an ellipsis."""
+    min_size = min_size or max(8, int(size * 0.7))
+    while size > min_size and text_width(text, size) > width:
+        size -= 1
+    if text_width(text, size) <= width:
+        return text, size
+    while text and text_width(text + "\u2026", size) > width:
+        text = text[:-1]
+    return text + "\u2026", size
+
+
+# -- display values and difference images --------------------------------------------------------------
 
 
 def to_display(linear):
@@ -145,60 +180,64 @@ def upscale(img, factor):
     return img if factor <= 1 else img.repeat(factor, axis=0).repeat(factor, axis=1)
 
 
-def write_png(rgb8, path):
-    """Write an HxWx3 uint8 image (top row first) as an 8-bit RGB PNG."""
-    a = np.ascontiguousarray(rgb8, dtype=np.uint8)
-    if a.ndim != 3 or a.shape[2] != 3:
-        raise ValueError(f"write_png expects HxWx3 uint8, got {a.shape}")
-    h, w = a.shape[:2]
-    raw = np.concatenate([np.zeros((h, 1), dtype=np.uint8), a.reshape(h, w * 3)], axis=1).tobytes()
+def shrink(img, max_width):
+    """Box-filtered reduction by a whole factor so the width is at most ``max_width`` (uint8 in, uint8 out)."""
+    factor = -(-img.shape[1] // max_width)
+    if factor <= 1:
+        return img
+    h, w = (img.shape[0] // factor) * factor, (img.shape[1] // factor) * factor
+    c = img.shape[2]
+    small = img[:h, :w].astype(np.float64).reshape(h // factor, factor, w // factor, factor, c).mean(axis=(1, 3))
+    return np.round(small).astype(img.dtype) if img.dtype == np.uint8 else small
 
-    def chunk(tag, data):
-        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
 
-    with open(path, "wb") as fh:
-        fh.write(b"\x89PNG\r\n\x1a\n")
-        fh.write(chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)))
-        fh.write(chunk(b"IDAT", zlib.compress(raw, 9)))
-        fh.write(chunk(b"IEND", b""))
+# -- PNG files ----------------------------------------------------------------------------------------
+
+
+def write_png(rgb8, path, meta=None):
+    """Write an HxWx3 uint8 image (top row first) as an 8-bit RGB PNG (atomic, read back; ``meta`` in its header)."""
+    a = np.ascontiguousarray(rgb8)
+    if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+        raise ValueError(f"write_png expects HxWx3 uint8, got {a.dtype} {a.shape}")
+    images.write_png(a, path, meta)
 
 
 def read_png(path):
-    """Read back a PNG written by :func:`write_png` (8-bit RGB, filter 0 only) -- for tests."""
-    with open(path, "rb") as fh:
-        data = fh.read()
-    if data[:8] != b"\x89PNG\r\n\x1a\n":
-        raise ValueError(f"{path}: not a PNG file")
-    pos, idat = 8, b""
-    w = h = None
-    while pos < len(data):
-        (n,) = struct.unpack(">I", data[pos:pos + 4])
-        tag, body = data[pos + 4:pos + 8], data[pos + 8:pos + 8 + n]
-        if tag == b"IHDR":
-            w, h, depth, ctype = struct.unpack(">IIBB", body[:10])
-            if depth != 8 or ctype != 2:
-                raise ValueError(f"{path}: only 8-bit RGB PNGs are read here")
-        elif tag == b"IDAT":
-            idat += body
-        pos += 12 + n
-    raw = np.frombuffer(zlib.decompress(idat), dtype=np.uint8).reshape(h, 1 + w * 3)
-    if raw[:, 0].any():
-        raise ValueError(f"{path}: uses PNG row filters this reader does not decode")
-    return raw[:, 1:].reshape(h, w, 3).copy()
+    """An 8-bit image as HxWx3 uint8 RGB (grey expanded, alpha dropped)."""
+    a = images.read_uint8(path)
+    if a.shape[2] < 3:
+        a = np.repeat(a[..., :1], 3, axis=2)
+    return np.ascontiguousarray(a[..., :3])
 
+
+# -- contact sheets ----------------------------------------------------------------------------------
 
 BACKGROUND = (24, 24, 24)
 INK = (235, 235, 235)
+ACCENT = (222, 200, 140)
 DIM_INK = (150, 150, 150)
 MISSING = (70, 20, 20)
+TITLE_SIZE, LABEL_SIZE, CAPTION_SIZE = 15, 12, 11
+
+
+def _lines(text):
+    if text is None:
+        return []
+    if isinstance(text, str):
+        return text.split("\n")
+    return [line for part in text for line in str(part).split("\n")]
 
 
 def contact_sheet(title, row_labels, col_labels, tiles, captions=None, tile_size=None, scale=1):
-    """Labelled grid of uint8 tiles.
+    """Labelled grid of uint8 tiles, as an HxWx3 uint8 image.
 
-    ``tiles[r][c]`` is an HxWx3 uint8 image or None (drawn as a dark red
-    "missing" tile, so a failed render is visible, not a hole); ``captions``
-    (same shape, optional strings) are printed under each tile, e.g. its error.
+    ``title`` is a string or a list of lines (the first bold, the second in the accent colour, the
+    rest dimmed: name, mode, how it was rendered). Row labels sit left of their row, column
+    labels above their column (a label wider than its tile starts at the tile's left edge);
+    either may hold several lines (``\\n``). ``tiles[r][c]`` is an HxWx3 uint8 image or None
+    (drawn as a dark red "missing" tile, so a failed render is visible, not a hole);
+    ``captions`` (same shape, optional strings) are printed under each tile, e.g. its error.
+    ``scale`` multiplies the text sizes and gaps.
     """
     nrows, ncols = len(row_labels), len(col_labels)
     if tile_size is None:
@@ -206,33 +245,54 @@ def contact_sheet(title, row_labels, col_labels, tiles, captions=None, tile_size
         tile_size = shapes[0] if shapes else (32, 32)
     th, tw = tile_size
     pad = 4 * scale
-    line = (GLYPH_H + 3) * scale
-    label_w = max(text_width(s, scale) for s in row_labels) + 2 * pad
-    cap_h = line if captions else 0
-    cap_w = max((text_width(c or "") for row in (captions or []) for c in row), default=0)
-    col_w = max(tw, cap_w, max(text_width(s, scale) for s in col_labels)) + 2 * pad
-    head = 2 * line + pad
-    height = head + nrows * (th + cap_h + pad) + pad
+    title_sizes = [TITLE_SIZE * scale] + [LABEL_SIZE * scale] * 64
+    title_lines = _lines(title)
+    label_size, cap_size = LABEL_SIZE * scale, CAPTION_SIZE * scale
+    lh, ch = line_height(label_size), line_height(cap_size)
+    max_label_w = max(2 * tw, 220 * scale)
+    rows = [[fit_text(line, label_size, max_label_w) for line in _lines(s)] for s in row_labels]
+    label_w = max((text_width(t, s) for row in rows for t, s in row), default=0)
+    label_w = label_w + 2 * pad if label_w else pad
+    cols = [[fit_text(line, label_size, max(tw, 2 * max_label_w)) for line in _lines(s)] for s in col_labels]
+    col_lines = max((len(c) for c in cols), default=0)
+    cap_rows = [[c or "" for c in row] for row in (captions or [])]
+    cap_w = max((text_width(c, cap_size) for row in cap_rows for c in row), default=0)
+    col_w = max([tw, cap_w] + [text_width(t, s) for c in cols for t, s in c]) + 2 * pad
+    title_h = sum(line_height(title_sizes[i]) + 2 for i in range(len(title_lines)))
+    head = pad + title_h + col_lines * (lh + 2) + pad
+    cap_h = ch + 2 * scale if captions else 0
+    row_h = [max(th, len(r) * (lh + 2)) + cap_h + pad for r in rows]
+    height = head + sum(row_h) + pad
     width = label_w + ncols * col_w + pad
-    width = max(width, text_width(title, scale) + 2 * pad)
-    img = np.empty((height, width, 3), dtype=np.uint8)
-    img[:] = BACKGROUND
-    draw_text(img, title, pad, pad, INK, scale)
-    for c, label in enumerate(col_labels):
-        x = label_w + c * col_w + max(0, (tw - text_width(label, scale)) // 2)  # wide labels start at the tile
-        draw_text(img, label, x, pad + line, INK, scale)
-    for r, label in enumerate(row_labels):
-        y = head + r * (th + cap_h + pad)
-        draw_text(img, label, pad, y + (th - GLYPH_H * scale) // 2, INK, scale)
+    width = max(width, max((text_width(t, title_sizes[i], i == 0) for i, t in enumerate(title_lines)),
+                           default=0) + 2 * pad)
+    img = Image.new("RGB", (int(width), int(height)), BACKGROUND)
+    draw = ImageDraw.Draw(img)
+    y = pad
+    for i, line in enumerate(title_lines):
+        colour = INK if i == 0 else ACCENT if i == 1 else DIM_INK
+        draw_text(draw, pad, y, line, title_sizes[i], colour, bold=i == 0)
+        y += line_height(title_sizes[i]) + 2
+    for c, lines in enumerate(cols):
+        for j, (line, size) in enumerate(lines):
+            x = label_w + c * col_w + pad + max(0, (tw - text_width(line, size)) // 2)
+            draw_text(draw, x, y + j * (lh + 2), line, size, INK)
+    y = head
+    for r in range(nrows):
+        lines = rows[r]
+        ly = y + max(0, (th - len(lines) * (lh + 2)) // 2)
+        for j, (line, size) in enumerate(lines):
+            draw_text(draw, pad, ly + j * (lh + 2), line, size, INK)
         for c in range(ncols):
-            x = label_w + c * col_w
-            tile = tiles[r][c]
+            x = label_w + c * col_w + pad
+            tile = tiles[r][c] if c < len(tiles[r]) else None
             if tile is None:
-                img[y:y + th, x:x + tw] = MISSING
-                draw_text(img, "MISSING", x + 2, y + 2, INK, 1)
+                draw.rectangle((x, y, x + tw - 1, y + th - 1), fill=MISSING)
+                draw_text(draw, x + 2, y + 2, "missing", cap_size, INK)
             else:
-                t = tile[:th, :tw]
-                img[y:y + t.shape[0], x:x + t.shape[1]] = t
-            if captions and captions[r][c]:
-                draw_text(img, captions[r][c], x, y + th + 2 * scale, DIM_INK, 1)
-    return img
+                t = np.ascontiguousarray(np.asarray(tile, np.uint8)[:th, :tw, :3])
+                img.paste(Image.fromarray(t, "RGB"), (int(x), int(y)))
+            if captions and cap_rows[r][c]:
+                draw_text(draw, x, y + th + scale, cap_rows[r][c], cap_size, DIM_INK)
+        y += row_h[r]
+    return np.asarray(img, dtype=np.uint8).copy()
