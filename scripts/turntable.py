@@ -260,6 +260,8 @@ def _run(args, settings, jobs):
     from lama_layers.blender.osl import OSLCompileError
     from lama_layers.core.specs import SpecError
 
+    signal.signal(signal.SIGTERM, _on_signal)  # again: importing bpy must not have replaced it
+
     try:
         if jobs is None:
             jobs = lookdev.jobs_from_blend(args.blend, args.material)

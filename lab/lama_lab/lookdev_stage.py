@@ -203,9 +203,10 @@ def _append_object(path, name, coll, types):
     if obj is None:
         raise InputError(f"{path}: object {name!r} could not be appended")
     if obj.type not in types:
+        kind = obj.type.lower()
         bpy.data.objects.remove(obj)
         kinds = ", ".join(t.lower() for t in types)
-        raise InputError(f"{path}: object {name!r} is a {obj.type.lower()}; this needs a {kinds} object")
+        raise InputError(f"{path}: object {name!r} is a {kind}; this needs a {kinds} object")
     world = _world_matrix(obj)
     obj.parent = None
     obj.matrix_basis = world
