@@ -215,6 +215,13 @@ def _append_object(path, name, coll, types):
     return obj
 
 
+def _depsgraph(scene):
+    """The scene's evaluated depsgraph (a new scene has none until it is first evaluated)."""
+    if scene.view_layers[0].depsgraph is None:
+        scene.frame_set(scene.frame_current)
+    return scene.view_layers[0].depsgraph
+
+
 def _world_matrix(obj):
     """``obj``'s world matrix from its own and its parents' transforms (no depsgraph needed: a new
     scene's objects are not written back by an evaluation, so ``matrix_world`` may be stale)."""
@@ -238,7 +245,7 @@ def _world_bounds(scene, obj):
     The radius is the largest horizontal distance of a vertex from the bounding box's centre (the
     bounding box's corner for objects without a mesh): the cylinder the object sweeps as it turns.
     """
-    depsgraph = scene.view_layers[0].depsgraph
+    depsgraph = _depsgraph(scene)
     depsgraph.update()
     corners = _world_corners(obj, depsgraph)
     if not np.isfinite(corners).all() or np.ptp(corners, axis=0).max() <= 0:
@@ -369,7 +376,7 @@ def _shader_ball(scene, coll):
 
     # Apply the modifiers: the ball is static geometry, so no render re-runs
     # the booleans and the saved mesh is what every frame shows.
-    depsgraph = scene.view_layers[0].depsgraph
+    depsgraph = _depsgraph(scene)
     depsgraph.update()
     mesh = bpy.data.meshes.new_from_object(ball.evaluated_get(depsgraph))
     if not mesh.polygons:
