@@ -9,12 +9,13 @@ import argparse
 import dataclasses
 import os
 import sys
+import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [os.path.join(ROOT, "addon"), os.path.join(ROOT, "lab")]
-if "--" in sys.argv:  # blender -b -P scripts/modes_sheet.py -- ARGS
-    sys.argv = [sys.argv[0]] + sys.argv[sys.argv.index("--") + 1:]
+
+from lama_lab.lookdev_plan import script_args  # noqa: E402  (bpy-free)
 
 
 def main(argv=None):
@@ -26,7 +27,7 @@ def main(argv=None):
     parser.add_argument("--samples", type=int, default=64)
     parser.add_argument("--backend", choices=("osl", "svm", "eevee"), default="osl",
                         help="what renders the Lama materials (default: the exact OSL implementation)")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(script_args(sys.argv, __file__) if argv is None else argv)
 
     import lama_layers
     from lama_lab import lookdev, render, sheets
@@ -45,15 +46,16 @@ def main(argv=None):
     scene = lookdev.new_scene(settings, backend=args.backend)
     stage = lookdev.build_stage(scene)
     tiles, labels = [], []
-    for item in nodedefs.MODES:
-        mode, label = item.id, item.label
-        variant = dataclasses.replace(spec, mode=mode)
-        stage.set_material(api.build_material(f"modes_{mode}", variant))
-        start = time.perf_counter()
-        px, _ = render.render_exr(scene, os.path.join(os.path.dirname(os.path.abspath(args.out)), f"{mode}.exr"))
-        print(f"{mode:15s} {time.perf_counter() - start:6.1f} s", flush=True)
-        tiles.append(sheets.to_display(px))
-        labels.append(label if mode != "AUTO" else "Auto: " + specs.resolve_mode(variant).replace("_", " ").title())
+    with tempfile.TemporaryDirectory(prefix="lama_modes_") as tmp:  # the renders' EXRs are not outputs
+        for item in nodedefs.MODES:
+            mode, label = item.id, item.label
+            variant = dataclasses.replace(spec, mode=mode)
+            stage.set_material(api.build_material(f"modes_{mode}", variant))
+            start = time.perf_counter()
+            px, _ = render.render_exr(scene, os.path.join(tmp, f"{mode}.exr"))
+            print(f"{mode:15s} {time.perf_counter() - start:6.1f} s", flush=True)
+            tiles.append(sheets.to_display(px))
+            labels.append(label if mode != "AUTO" else "Auto: " + specs.resolve_mode(variant).replace("_", " ").title())
     name = os.path.splitext(os.path.basename(args.spec))[0]
     sheet = sheets.contact_sheet(f"{name}: the four layering modes", [""], labels, [tiles], scale=1)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
