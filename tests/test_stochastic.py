@@ -138,7 +138,10 @@ def test_01_smooth_coat_over_lambert_is_the_exact_all_bounce_albedo(eta, rho, co
 def test_02_black_base_under_a_clear_smooth_coat_is_fresnel(eta):
     est = S.albedo(S.Slab((S.Coat(eta),), S.Black()), COS, paths=20000, seed=2)
     f = exact.fresnel(COS, np.full(COS.shape, eta))
-    _close(est, f[:, None] * np.ones(3))  # SE = sqrt(F (1 - F) / paths): a Bernoulli per path
+    # the top's mirror reflection is scored by its expectation and nothing comes back: no variance
+    assert np.allclose(est.mean, f[:, None] * np.ones(3), rtol=0, atol=1e-12)
+    est = S.albedo(S.Slab((S.Coat(1.0), S.Coat(eta)), S.Black()), COS, paths=20000, seed=2)
+    _close(est, f[:, None] * np.ones(3))  # below an IOR-1 top, sampled: SE = sqrt(F (1 - F) / paths)
 
 
 def test_03_stacks_of_smooth_coats_are_the_exact_adding_result():
@@ -181,11 +184,12 @@ def test_05_a_coat_of_ior_one_is_no_coat():
     (S.Coat(2.0, 0.5), S.Coat(1.3, 0.6), S.Coat(1.6, 0.0)),
 ])
 def test_06_white_furnace_lossless_stack_returns_everything(coats):
-    """White Lambert, no absorption, any roughness: every path leaves with weight exactly 1 (the walk
-    conserves energy at each microfacet: analogue Fresnel choices), unless the event caps drop it."""
+    """White Lambert, no absorption, any roughness: 1. Weight is conserved at every microfacet (analogue Fresnel
+    choices) and the shares scored at the top add up to it; Russian roulette ends the trapped remainder under a
+    smooth top, so 1 within Z SE (zero variance where it never triggers)."""
     est = S.albedo(S.Slab(coats, S.Lambert(1.0)), COS, paths=4000, seed=10)
-    assert est.lost < 1e-4
-    assert np.allclose(est.mean, 1.0, rtol=0, atol=1e-4)  # = 1 - lost
+    assert est.lost < 1e-4  # the event caps drop (almost) nothing
+    _close(est, 1.0)
 
 
 @pytest.mark.parametrize("roughness", [0.5, 1.0])

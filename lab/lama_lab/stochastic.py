@@ -23,9 +23,14 @@ Estimators (every random number from ``numpy.random.Generator(PCG64)`` seeded by
 deterministic for a given seed, path count and arguments):
 
 * ``albedo``: a random walk from the view direction with energy weights (analogue choices between
-  reflection and refraction by Fresnel, a conductor's Fresnel and a Lambertian's albedo multiply the
-  weight, absorption multiplies it, Russian roulette below ``RR_WEIGHT``); the directional albedo is the
-  mean weight that leaves the top, its standard error the sample standard deviation / sqrt(paths).
+  reflection and refraction by Fresnel inside the slab, a conductor's Fresnel and a Lambertian's albedo
+  multiply the weight, absorption multiplies it, Russian roulette below ``RR_WEIGHT``); at a smooth top
+  the branch that leaves (the mirror reflection on the way in, the transmission on the way out) is
+  scored by its expectation and the path walks on with the rest of its weight (no Bernoulli noise from
+  the top's Fresnel); a rough top is entered by ``TOP_SPLIT`` microsurface walks, the reflected share
+  scored, one entering walk continued with the entering share. The directional albedo is the mean
+  weight that leaves the top per path, its standard error the sample standard deviation of the
+  per-path totals / sqrt(paths).
 * ``brdf_cos``: the same walk from omega_o with next-event estimation towards each omega_i (Heitz 2016's
   stochastic evaluation, extended through the stack): at every microfacet vertex (or Lambert bounce) of
   the first boundary from the top that is not a delta -- ``Stack.nee_boundary`` -- it adds the density of
@@ -58,6 +63,7 @@ MAX_EVENTS = 2000  # boundary interactions per path before it is dropped (its we
 MAX_ORDER = 100  # microfacet scatterings per interface interaction before the path is dropped
 RR_WEIGHT = 0.05  # Russian roulette below this largest channel weight (survival max / RR_WEIGHT)
 BATCH = 1 << 14  # paths walked at once
+TOP_SPLIT = 8  # microsurface walks per path entering a rough top (albedo only): variance x cost 1.4-3x lower
 _INV_PI = 1.0 / np.pi
 
 
@@ -82,6 +88,8 @@ class Coat:
 
     def __post_init__(self):
         object.__setattr__(self, "absorption_color", _rgb(self.absorption_color))
+        for name in ("ior", "roughness", "absorption_radius", "thickness"):  # plain floats: reprs seed the grid
+            object.__setattr__(self, name, float(getattr(self, name)))
         if self.ior <= 0 or self.absorption_radius <= 0 or self.thickness < 0 or not 0 <= self.roughness <= 1:
             raise ValueError(f"bad coat {self}")
 
@@ -105,6 +113,7 @@ class Conductor:
     def __post_init__(self):
         object.__setattr__(self, "n", _rgb(self.n))
         object.__setattr__(self, "k", _rgb(self.k))
+        object.__setattr__(self, "roughness", float(self.roughness))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,11 +219,11 @@ def flatten(slab: Slab) -> Stack:
 
 
 def _dot(a, b):
-    return np.sum(a * b, axis=-1)
+    return np.einsum("...i,...i->...", a, b)
 
 
 def _normalize(v):
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.sqrt(_dot(v, v))[..., None]
 
 
 def _lambda(z, alpha):
@@ -444,6 +453,23 @@ def _micro_walk(rng, w, thr, alpha, eta=None, n_rel=None, k_rel=None, single=Fal
     return res, ok
 
 
+def _split_top(rng, w, thr, alpha, eta, single, exit_w, rows):
+    """TOP_SPLIT microsurface walks per path entering a rough top: the share reflected out of the slab is
+    scored (its expectation, estimated from TOP_SPLIT samples), the path walks on with the share that
+    entered, along one entering direction drawn uniformly among them (unbiased: each is a draw conditioned
+    on entering)."""
+    n, k = len(w), TOP_SPLIT
+    wk, okk = _micro_walk(rng, np.repeat(w, k, axis=0), np.ones((n * k, 3)), alpha, eta=eta, single=single)
+    wk, okk = wk.reshape(n, k, 3), okk.reshape(n, k)
+    leaves, stays = okk & (wk[..., 2] > 0), okk & (wk[..., 2] < 0)
+    n_stay = stays.sum(axis=1)
+    exit_w[rows] += thr * (leaves.sum(axis=1) / k)[:, None]
+    gone = thr * ((k - leaves.sum(axis=1) - n_stay) / k)[:, None]  # walks dropped by MAX_ORDER or the cut
+    pick = np.floor(rng.random(n) * n_stay).astype(int) + 1
+    j = np.argmax(np.cumsum(stays, axis=1) >= pick[:, None], axis=1)
+    return wk[np.arange(n), j], thr * (n_stay / k)[:, None], n_stay > 0, gone
+
+
 def _walk(stack: Stack, w0, rng, nee: _Nee | None = None, single=False):
     """Walk rays entering the top along w0 (n, 3) (z < 0). Returns (exit weight (n, 3), lost weight (n, 3))."""
     N = len(w0)
@@ -472,11 +498,20 @@ def _walk(stack: Stack, w0, rng, nee: _Nee | None = None, single=False):
                     down = ws[:, 2] < 0
                     e = np.where(down, stack.eta[bv], 1.0 / stack.eta[bv])
                     f = _fresnel(np.abs(ws[:, 2]), e)
-                    refl = rng.random(sel.size) < f
+                    if bv == 0:  # the branch that leaves is scored by its expectation, the rest walks on
+                        leave = np.where(down, f, 1.0 - f)[:, None]
+                        exit_w[rows[sel]] += ts * leave
+                        ts = ts * (1.0 - leave)
+                        refl = ~down
+                    else:
+                        refl = rng.random(sel.size) < f
                     nrm = np.where(down, 1.0, -1.0)[:, None] * np.array([0.0, 0.0, 1.0])
                     wt = _refract(-ws, nrm, e)
                     ws = np.where(refl[:, None], ws * np.array([1.0, 1.0, -1.0]), wt)
                     ok = np.ones(sel.size, bool)
+                elif bv == 0 and nee is None and _event == 0 and TOP_SPLIT > 1:
+                    ws, ts, ok, gone = _split_top(rng, ws, ts, stack.alpha[0], stack.eta[0], single, exit_w, rows[sel])
+                    lost[rows[sel]] += gone
                 else:
                     ws, ok = _micro_walk(rng, ws, ts, stack.alpha[bv], eta=stack.eta[bv], single=single,
                                          nee=nee_here, rows=rows[sel])
