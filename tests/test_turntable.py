@@ -206,7 +206,7 @@ def test_06_truncated_empty_and_stale_frames_are_rerendered(turntable, tmp_path)
     # Other settings: every frame is stale and re-rendered, and the MP4 follows.
     proc = run_turntable("--spec", SPEC, "--out", out, "--exr", *TINY[:-4], "--samples", "3", "--sheet-frames", "3")
     assert proc.returncode == 0, proc.log
-    assert proc.stdout.count("rendered in") == FRAMES and proc.stdout.count("made with other settings") == FRAMES
+    assert proc.stdout.count("rendered in") == FRAMES and proc.stdout.count("made with other settings or another material") == FRAMES
     side = json.loads((out / "coated_gold" / "coated_gold.json").read_text())
     assert side["settings"]["samples"] == 3
 
@@ -602,3 +602,45 @@ def test_23_arguments_after_double_dash_are_the_scripts():
     assert os.path.basename(script.REPO) == REPO.name
     args = script.make_parser().parse_args(["--spec", "x.json", "--resolution=", "--samples=", "--hdri="])
     assert (args.resolution, args.samples, args.hdri) == ("", None, "")  # empty farm values: the defaults
+
+
+_MAKE_MATERIALS = r"""
+import sys
+sys.path[:0] = [sys.argv[1]]
+import bpy
+import lama_layers
+from lama_layers import api
+lama_layers.register()
+bpy.ops.wm.read_factory_settings(use_empty=True)
+gold = api.build_material("Gold lacquer \u2713", api.layer(api.dielectric(), api.conductor(preset=sys.argv[3]),
+                                                        mode="SMOOTH_COATING"))
+plain = api.build_material("Plain", api.diffuse())
+gold.use_fake_user = plain.use_fake_user = True
+bpy.ops.wm.save_as_mainfile(filepath=sys.argv[2])
+"""
+
+
+@pytest.mark.render
+def test_24_materials_of_a_blend_are_fingerprinted_by_the_file(tmp_path):
+    blend = tmp_path / "mats.blend"
+
+    def make(preset):
+        proc = subprocess.run([sys.executable, "-c", _MAKE_MATERIALS, str(REPO / "addon"), str(blend), preset],
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+
+    make("gold")
+    args = ["--blend", blend, "--out", tmp_path / "out", "--frames", "1", "--sheet-frames", "1", *MICRO]
+    proc = run_turntable(*args)
+    assert proc.returncode == 0, proc.log
+    assert proc.stdout.count("rendered in") == 2 and "wrote side-by-side sheet" in proc.stdout, proc.log
+    gold = tmp_path / "out" / "Gold_lacquer"
+    side = json.loads((gold / "Gold_lacquer.json").read_text())
+    assert side["label"] == "Gold lacquer \u2713" and side["mode"] == "SMOOTH COATING"
+    assert side["material"]["material"] == "Gold lacquer \u2713" and len(side["material"]["blend_sha256"]) == 64
+    assert json.loads((tmp_path / "out" / "Plain" / "Plain.json").read_text())["mode"] == "DIFFUSE"
+    proc = run_turntable(*args)
+    assert proc.returncode == 0 and "rendered in" not in proc.stdout, proc.log
+    make("copper")  # the file changed: its materials' frames are stale
+    proc = run_turntable(*args)
+    assert proc.returncode == 0 and proc.stdout.count("made with other settings or another material") == 2, proc.log

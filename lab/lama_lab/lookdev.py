@@ -94,8 +94,8 @@ def jobs_from_blend(path, names=None):
 
 
 def describe_material_modes(material):
-    """Modes of the Lama Layer groups in a material's tree (for a .blend material)."""
-    modes = []
+    """Modes of the Lama Layer groups in a material's tree (for a .blend material); else its Lama node's kind."""
+    modes, kinds = [], []
     seen = set()
 
     def walk(tree):
@@ -105,15 +105,18 @@ def describe_material_modes(material):
         for node in tree.nodes:
             if node.bl_idname != "ShaderNodeGroup" or node.node_tree is None:
                 continue
-            if node.node_tree.name.startswith("Lama Layer"):
+            name = node.node_tree.name
+            if name.startswith("Lama Layer"):
                 sock = node.inputs.get("Mode")
                 value = getattr(sock, "default_value", None) if sock is not None else None
                 if isinstance(value, str):
                     modes.append(value.replace("_", " ").upper())
+            elif name.startswith("Lama "):
+                kinds.append(name[len("Lama "):].split(".")[0].upper())
             walk(node.node_tree)
 
     walk(material.node_tree)
-    return " / ".join(dict.fromkeys(modes)) or "NO LAMA LAYER"
+    return " / ".join(dict.fromkeys(modes)) or " / ".join(dict.fromkeys(kinds)) or "NO LAMA NODE"
 
 
 # -- engine and device -----------------------------------------------------------------------------------

@@ -154,7 +154,7 @@ def check_frame(paths, frame, settings, key, verify=images.verify):
         except OSError:
             return False, f"unreadable {os.path.basename(path)}"
         if meta.get("key") not in (key if isinstance(key, tuple) else (key,)):
-            return False, f"stale {os.path.basename(path)} (made with other settings)"
+            return False, f"stale {os.path.basename(path)} (made with other settings or another material)"
     return True, ""
 
 
