@@ -206,7 +206,8 @@ def test_06_truncated_empty_and_stale_frames_are_rerendered(turntable, tmp_path)
     # Other settings: every frame is stale and re-rendered, and the MP4 follows.
     proc = run_turntable("--spec", SPEC, "--out", out, "--exr", *TINY[:-4], "--samples", "3", "--sheet-frames", "3")
     assert proc.returncode == 0, proc.log
-    assert proc.stdout.count("rendered in") == FRAMES and proc.stdout.count("made with other settings or another material") == FRAMES
+    assert proc.stdout.count("rendered in") == FRAMES
+    assert proc.stdout.count("made with other settings or another material") == FRAMES
     side = json.loads((out / "coated_gold" / "coated_gold.json").read_text())
     assert side["settings"]["samples"] == 3
 
