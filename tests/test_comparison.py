@@ -12,6 +12,7 @@ import pytest
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 from lama_lab import comparison as cmp
+from lama_lab import comparison_report as report
 from lama_lab import metrics, sheets
 from lama_layers.core import specs
 
@@ -142,35 +143,67 @@ def test_09_settings_validate_names():
 @pytest.mark.unit
 def test_10_report_summary_and_findings():
     recs = [
-        {"set": "ior", "case": "a", "mode": "FRESNEL_BLEND", "rmse": 0.1, "rmse_down4": 0.02, "seconds": 1.0,
-         "noise_floor_rmse_down4": 0.005, "flip": 0.1},
-        {"set": "ior", "case": "a", "mode": "ROUGH_COATING", "rmse": 0.2, "rmse_down4": 0.05, "seconds": 2.0,
-         "noise_floor_rmse_down4": 0.005, "flip": 0.2},
+        {"set": "ior", "case": "a", "mode": "FRESNEL_BLEND", "backend": "osl", "rmse": 0.1, "rmse_down4": 0.02,
+         "seconds": 1.0, "noise_floor_rmse_down4": 0.005, "flip": 0.1},
+        {"set": "ior", "case": "a", "mode": "ROUGH_COATING", "backend": "osl", "rmse": 0.2, "rmse_down4": 0.05,
+         "seconds": 2.0, "noise_floor_rmse_down4": 0.005, "flip": 0.2},
         {"set": "ior", "case": "a", "mode": "GROUND_TRUTH", "seconds": 10.0, "samples": 64},
     ]
-    summary = cmp.summarize(recs)
-    assert summary["FRESNEL_BLEND"]["rmse"] == 0.1 and summary["ROUGH_COATING"]["seconds"] == 2.0
-    found = cmp.findings(recs)
-    assert [(f["mode"], f["case"]) for f in found] == [("ROUGH_COATING", "a")]
-    recs.append({"set": "ior", "case": "a", "mode": "AUTO", "rmse_down4": 0.02, "noise_floor_rmse_down4": 0.005,
-                 "resolved_mode": ["FRESNEL_BLEND"]})
-    assert cmp.auto_findings(recs) == []  # Auto picked the best mode
+    summary = report.summarize(recs)
+    assert summary["FRESNEL_BLEND"]["osl"]["rmse"] == 0.1 and summary["ROUGH_COATING"]["osl"]["seconds"] == 2.0
+    assert set(summary["GROUND_TRUTH"]) == {"osl"}  # a record without a backend is the truth's, Cycles OSL
+    found = report.findings(recs)
+    assert [(f["mode"], f["case"], f["backend"]) for f in found] == [("ROUGH_COATING", "a", "osl")]
+    recs.append({"set": "ior", "case": "a", "mode": "AUTO", "backend": "osl", "rmse_down4": 0.02,
+                 "noise_floor_rmse_down4": 0.005, "resolved_mode": ["FRESNEL_BLEND"]})
+    assert report.auto_findings(recs) == []  # Auto picked the best mode
     recs[-1]["rmse_down4"] = 0.04
-    (auto,) = cmp.auto_findings(recs)
+    (auto,) = report.auto_findings(recs)
     assert auto["best_mode"] == "FRESNEL_BLEND" and auto["error"] == 0.04
-    md = cmp.report_markdown(recs, [], cmp.settings_for("ci").to_dict(), {"ior": "ior/ior_sheet.png"}, 60.0, "5.0.1")
-    assert "| ROUGH COATING |" in md and "ior/ior_sheet.png" in md and "Findings" in md
+    md = report.report_markdown(recs, [], cmp.settings_for("ci").to_dict(), {"ior": "ior/ior_sheet.png"}, 60.0,
+                                "5.0.1")
+    assert "| ROUGH COATING | Cycles OSL |" in md and "ior/ior_sheet.png" in md and "Findings" in md
+    assert "What the final quality would cost" in md
+
+
+@pytest.mark.unit
+def test_10b_findings_and_backend_comparison_stay_within_a_backend():
+    """A native Rough Coating is compared with native Fresnel Blend and with the OSL Rough Coating."""
+    def rec(mode, backend, err, lum=0.5, sps=0.01):
+        return {"set": "ior", "case": "a", "mode": mode, "backend": backend, "rmse_down4": err,
+                "noise_floor_rmse_down4": 0.001, "region_mean_rgb": [lum] * 3, "seconds_per_sample": sps}
+
+    recs = [rec("FRESNEL_BLEND", "osl", 0.10), rec("ROUGH_COATING", "osl", 0.02),
+            rec("FRESNEL_BLEND", "native", 0.03), rec("ROUGH_COATING", "native", 0.04, lum=0.55, sps=0.02),
+            rec("PRINCIPLED_COAT", "osl", 0.08), rec("PRINCIPLED_COAT", "native", 0.08, sps=0.01),
+            rec("PRINCIPLED_COAT", "eevee", 0.09, lum=0.6), rec("ROUGH_COATING", "eevee", 0.05, lum=0.52)]
+    # Native Rough Coating (0.04) is worse than native Fresnel Blend (0.03), not than the OSL one (0.10).
+    assert [(f["mode"], f["backend"]) for f in report.findings(recs)] == [("ROUGH_COATING", "native")]
+    comp = report.backend_comparison(recs)
+    rc = comp["native"]["ROUGH_COATING"]
+    assert rc["over_osl"] == pytest.approx(2.0) and rc["over_peer"] == pytest.approx(0.5)
+    assert rc["luminance_vs_osl"] == pytest.approx(0.1) and rc["time_over_peer"] == pytest.approx(2.0)
+    assert rc["worse_than_fresnel_blend"] == ["a"]
+    ev = comp["eevee"]["ROUGH_COATING"]
+    assert ev["luminance_vs_osl"] == pytest.approx(0.04) and ev["peer_luminance_vs_cycles"] == pytest.approx(0.2)
+    md = report.report_markdown(recs, [], dict(cmp.settings_for("ci").to_dict(), backends=["osl", "native"]), {},
+                                1.0)
+    assert "The native implementation against the exact one" in md and "| ROUGH COATING | Cycles SVM | 0.0400 |" in md
 
 
 @pytest.mark.unit
 def test_11_progress_estimates_remaining_time():
     lines = []
-    p = cmp.Progress([("truth", 1000), ("mode", 10), ("mode", 25)], lines.append)
+    p = cmp.Progress([("truth", 1000), ("truth", 0), ("osl", 10), ("eevee", 10), ("osl", 25)], lines.append)
     p.finish(0, p.OVERHEAD + 10.0, "truth")
     assert p.rate("truth") == pytest.approx(0.01)
-    p.finish(1, p.OVERHEAD + 1.0, "mode")
-    assert p.rate("mode") == pytest.approx(0.1)
-    assert "[2/3]" in lines[-1] and "remaining ~0:04" in lines[-1]  # 1.5 + 0.1 * 25
+    p.finish(1, 0.0, "cached truth", counted=False)  # no work: costs nothing, changes no rate
+    assert p.rate("truth") == pytest.approx(0.01)
+    p.finish(2, p.OVERHEAD + 1.0, "osl")
+    assert p.rate("osl") == pytest.approx(0.1)
+    assert p.rate("eevee") == p.PRIOR["eevee"] and p.rate("native") == p.PRIOR["mode"]  # priors until measured
+    assert "[3/5]" in lines[-1]
+    assert p.remaining(3) == pytest.approx(2 * p.OVERHEAD + p.PRIOR["eevee"] * 10 + 0.1 * 25)
 
 
 @pytest.mark.unit
@@ -184,18 +217,35 @@ def test_14_script_argv_for_blender_and_python():
         == ["--ci"]
     assert mod.script_argv([SCRIPT, "--ci", "--out", "x"]) == ["--ci", "--out", "x"]
     assert mod.script_argv(["blender", "-b", "-P", SCRIPT]) == []
-    args, settings = mod.parse_args(["--ci", "--sets", "ior,thickness", "--modes", "auto,principled_coat"])
+
+
+@pytest.mark.unit
+def test_14b_parse_args_fills_the_settings(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("comparison_set", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = ["--out", str(tmp_path / "o"), "--cache-dir", str(tmp_path / "c")]
+    args, settings = mod.parse_args(["--ci", "--sets", "ior,thickness", "--modes", "auto,principled_coat", *out])
     assert settings.sets == ("ior", "thickness") and settings.modes == ("AUTO", "PRINCIPLED_COAT")
-    assert settings.per_set == 1
-    _, truth_only = mod.parse_args(["--truth-only"])
-    assert truth_only.modes == () and truth_only.quality == "preview"
+    assert settings.per_set == 1 and settings.backends == cmp.DEFAULT_BACKENDS and args.step == "all"
+    assert settings.trade_samples == cmp.QUALITIES["ci"]["trade_samples"]
+    args, truth_only = mod.parse_args(["--truth-only", *out])
+    assert args.step == "truth" and truth_only.quality == "preview" and truth_only.per_set is None
+    _, s = mod.parse_args(["--quality", "ci", "--cases-per-set", "all", "--backend", "all", "--no-trade", *out])
+    assert s.per_set is None and s.backends == cmp.BACKENDS and s.trade_samples == () == s.truth_trade_samples
+    args, s = mod.parse_args(["--step", "truth", "--chunk", "2/3", "--samples=", "--resolution=", *out])
+    assert args.chunk == (2, 3) and s.samples == cmp.QUALITIES["preview"]["samples"]
+    args, _ = mod.parse_args(["--ci", "--only", "ior_1.00", "surface_types/car_paint", *out])
+    assert [c.key for c in args.cases] == ["ior/ior_1.00", "surface_types/car_paint"]
     with pytest.raises(SystemExit):  # pruning after a partial run would delete truths other runs use
-        mod.parse_args(["--prune-cache", "--sets", "ior"])
+        mod.parse_args(["--prune-cache", "--sets", "ior", *out])
 
 
 @pytest.mark.bpy
 def test_15_truth_cache_lookup_store_prune(blender, tmp_path):
-    from lama_lab.comparison_run import TruthCache
+    from lama_lab.comparison_cache import TruthCache
 
     committed, local = tmp_path / "committed", tmp_path / "local"
     committed.mkdir()
@@ -212,12 +262,45 @@ def test_15_truth_cache_lookup_store_prune(blender, tmp_path):
     cache.store("k4", str(src), {"seconds": 1.0})
     assert cache.prune({"k2"}) == ["k4"]
     assert sorted(os.listdir(local)) == ["k2.exr", "k2.json"] and (committed / "k1.exr").exists()
+    (local / "k5.json").write_text("{not json")  # a torn write by another tool: not an entry
+    (local / "k5.exr").write_bytes(b"z")
+    assert cache.lookup("k5") is None
+
+
+@pytest.mark.bpy
+def test_16_truth_cache_filled_by_parallel_writers_is_never_torn(blender, tmp_path):
+    """Several processes store into one cache folder at once: unique temporary names, renames, the .json last."""
+    import threading
+
+    from lama_lab.comparison_cache import TruthCache
+
+    src = tmp_path / "render.exr"
+    src.write_bytes(b"x" * 200_000)
+    cache = TruthCache(str(tmp_path / "cache"))
+    errors = []
+
+    def writer(i):
+        try:
+            for k in range(20):
+                cache.store(f"key{k % 4}", str(src), {"writer": i, "k": k})
+                hit = cache.lookup(f"key{k % 4}")
+                assert hit is not None and os.path.getsize(hit[0]) == 200_000
+        except Exception as e:  # noqa: BLE001 - collected for the assertion below
+            errors.append(e)
+
+    threads = [threading.Thread(target=writer, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    assert sorted(os.listdir(tmp_path / "cache")) == sorted(f"key{k}.{e}" for k in range(4) for e in ("exr", "json"))
 
 
 # -- render: a CI-sized run of the script ------------------------------------------
 
 
-def _run_script(out, cache, *extra, timeout=240):
+def _run_script(out, cache, *extra, timeout=300):
     cmd = [sys.executable, SCRIPT, "--ci", "--out", str(out), "--cache-dir", str(cache), "--no-committed-cache", *extra]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO)
     return proc
@@ -227,7 +310,7 @@ def _run_script(out, cache, *extra, timeout=240):
 def ci_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("comparison")
     out, cache = root / "out", root / "cache"
-    proc = _run_script(out, cache)
+    proc = _run_script(out, cache, "--backend", "osl")
     return proc, out, cache
 
 
@@ -245,16 +328,23 @@ def test_20_ci_run_succeeds_and_writes_every_output(ci_run):
         assert modes == set(cmp.ALL_MODES) | {cmp.GROUND_TRUTH}, set_name
         assert (out / set_name / f"{set_name}_sheet.png").is_file()
         assert (out / set_name / f"{set_name}_diff_sheet.png").is_file()
-        for mode in modes:
-            assert (out / set_name / case.name / f"{mode}.exr").is_file()
-            assert (out / set_name / case.name / f"{mode}.png").is_file()
+        for mode in modes - {cmp.GROUND_TRUTH}:
+            assert (out / set_name / case.name / f"{mode}.osl.exr").is_file()
+            assert (out / set_name / case.name / f"{mode}.osl.png").is_file()
+            assert (out / set_name / case.name / f"{mode}.osl.diff.png").is_file()
+        assert (out / set_name / case.name / "GROUND_TRUTH.exr").is_file()
     report = (out / "report.md").read_text().splitlines()
-    assert sum(line.startswith("| FRESNEL BLEND |") for line in report) == 1  # one summary row per mode
+    assert sum(line.startswith("| FRESNEL BLEND | Cycles OSL |") for line in report) == 1  # one row per mode
+    assert (out / "trade.png").is_file() and "trade.png" in "\n".join(report)
     for r in recs:
-        assert {"set", "case", "mode", "seconds", "samples"} <= set(r)
+        assert {"set", "case", "mode", "backend", "seconds", "samples"} <= set(r)
+        assert [p["samples"] for p in r["trade"]] == ([4, 16] if r["mode"] == cmp.GROUND_TRUTH else [2, 8])
         if r["mode"] != cmp.GROUND_TRUTH:
             for k in ("rmse", "mean_rel_error", "flip", "noise_floor_rmse"):
                 assert isinstance(r[k], float) and math.isfinite(r[k]), (r["mode"], k)
+            assert r["trade"][-1]["error"] == pytest.approx(r["rmse_down4"])  # the main render is the last point
+    assert doc["summary"]["ROUGH_COATING"]["osl"]["cases"] == len(cmp.SETS)
+    assert doc["farm_estimate"]["cases"] == 15 and doc["farm_estimate"]["rows"][0]["machines"] == 1
 
 
 @pytest.mark.render
@@ -277,7 +367,7 @@ def test_21_images_parse_nan_free_and_metrics_use_a_different_truth(blender, ci_
         for r in recs:
             if r["set"] != set_name or r["mode"] == cmp.GROUND_TRUTH:
                 continue
-            img = render.read_exr(str(case_dir / f"{r['mode']}.exr"))
+            img = render.read_exr(str(case_dir / f"{r['mode']}.{r['backend']}.exr"))
             assert np.isfinite(img).all()
             assert not np.array_equal(img[..., :3], truth[..., :3])
             assert r["rmse"] > 0.0

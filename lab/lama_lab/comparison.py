@@ -1,7 +1,10 @@
 """The Weidlich-Wilkie comparison set: cases, their ground truth and peer (bpy-free).
 
 This module is the data half of ``scripts/comparison_set.py``; the Blender
-half (stage, renders, cache) is ``lama_layers.blender.comparison``.
+half is ``comparison_stage`` (stage, truth model as geometry), ``comparison_cache``
+(truth cache and its key) and ``comparison_run`` (renders, tasks, merge); the
+bpy-free planning (tasks, chunks, parts, farm estimate) is ``comparison_plan``
+and the report ``comparison_report``.
 
 Sets (Weidlich & Wilkie 2007, "Arbitrarily Layered Micro-Facet Surfaces",
 and the issue that asked for them):
@@ -25,20 +28,20 @@ three-level stack is one mode throughout, and Auto decides per level).
 
 The ground truth of a case is :func:`truth_stack`: the layers as nested thin
 glass shells with absorbing interiors over the base material, which
-``lama_layers.blender.comparison`` models as geometry. The peer is
+``comparison_stage`` models as geometry. The peer is
 :func:`principled_equivalent`: the Principled BSDF inputs a Blender user
 would pick for the same material without this add-on.
 """
 
 import dataclasses
-import hashlib
-import json
 import math
 import time
 from dataclasses import dataclass
 
 from lama_layers.core import specs
 from lama_layers.core.specs import Bump, Conductor, Dielectric, Diffuse, Layer, SpecError
+
+from . import comparison_keys as keys
 
 SETS = ("ior", "thickness", "rough_coat", "bumpy_base", "surface_types")
 LAYER_MODES = ("FRESNEL_BLEND", "ROUGH_COATING", "SMOOTH_COATING", "AUTO")
@@ -58,7 +61,7 @@ MODE_LABELS = {
 
 # Bump this whenever the truth's modelling changes (shell geometry, volume
 # convention, lighting of the truth, ...): it is part of every truth cache key,
-# so stale cached truths are never reused (see lama_layers.blender.comparison).
+# so stale cached truths are never reused (see comparison_cache).
 TRUTH_VERSION = "truth-4"
 
 # Colours of the sets (linear). Chosen so every coat is clearly visible at
@@ -79,6 +82,11 @@ class Case:
     label: str  # column label of the contact sheet
     template: Layer
     parameter: float | None = None  # the swept value, where the set sweeps one
+
+    @property
+    def key(self):
+        """``set/name``: unique over all sets (``--only`` takes it, or the bare name)."""
+        return f"{self.set}/{self.name}"
 
     def spec(self, mode):
         """The case's material in layering ``mode`` (every Layer of the stack)."""
@@ -395,17 +403,42 @@ def principled_equivalent(spec):
 
 # -- quality presets and run settings ---------------------------------------------
 
+# What renders the Lama materials (``--backend``): the exact OSL implementation in Cycles with OSL on
+# the CPU; the native one in Cycles SVM on the CPU (what every non-OptiX GPU renders) and in EEVEE.
+# The ground truth is always Cycles with OSL (its base is a Lama material under a real shell).
+BACKENDS = ("osl", "native", "eevee")
+RENDERER = {"osl": "osl", "native": "svm", "eevee": "eevee"}  # lama_lab.render.configure's backend
+BACKEND_LABELS = {"osl": "Cycles OSL", "native": "Cycles SVM", "eevee": "EEVEE"}
+# The main job renders the exact implementation and the native one as every non-OptiX GPU renders
+# it; EEVEE on request (--backend all): without a GPU it runs on a software OpenGL (Mesa llvmpipe;
+# measured here, 64^2: ~1 s per sample and ~4 s per render call), which would add ~40 min to a
+# preview run, and its time per sample would say nothing about EEVEE on a GPU.
+DEFAULT_BACKENDS = ("osl", "native")
+TRUTH_BACKEND = "osl"
+
 # Render settings per quality. Mode renders are BSDF renders (low noise); the
 # truth is a path-traced shell (DESIGN.md: ~0.14 s per sample at 256^2 and far
 # noisier), rendered with two seeds for the noise floor and cached.
+# ``trade_samples``: further sample counts of every mode render for the speed/accuracy plot;
+# ``truth_trade_samples``: the truth's own curve (a third, independent seed, cached like the truth).
+# EEVEE has its own counts: its samples are anti-aliasing and soft-shadow passes, converged in a
+# few (measured at 24^2: error 0.093 at 2, 0.092 at 8), and each costs ~1 s on a software OpenGL.
 QUALITIES = {
-    "ci": {"resolution": 24, "samples": 8, "truth_samples": 16, "per_set": 1},
-    "preview": {"resolution": 64, "samples": 256, "truth_samples": 1024, "per_set": None},
-    "final": {"resolution": 128, "samples": 256, "truth_samples": 8192, "per_set": None},
+    "ci": {"resolution": 24, "samples": 8, "truth_samples": 16, "per_set": 1,
+           "trade_samples": (2,), "truth_trade_samples": (4, 16), "eevee_samples": 2, "eevee_trade_samples": (1,)},
+    "preview": {"resolution": 64, "samples": 256, "truth_samples": 1024, "per_set": None,
+                "trade_samples": (16, 64), "truth_trade_samples": (64, 256, 1024),
+                "eevee_samples": 16, "eevee_trade_samples": (1, 4)},
+    "final": {"resolution": 128, "samples": 256, "truth_samples": 8192, "per_set": None,
+              "trade_samples": (16, 64), "truth_trade_samples": (512, 2048, 8192),
+              "eevee_samples": 64, "eevee_trade_samples": (4, 16)},
 }
 TRUTH_SEEDS = (0, 1)
+TRADE_SEED = 2  # the truth's curve: independent of the two seeds it is compared against
 MODE_BOUNCES = 8  # one convex object in an environment: 8 is far more than its BSDF paths need
 TRUTH_BOUNCES = 32  # light crossing two interfaces of each shell and bouncing inside it (DESIGN.md measured with 32)
+MAX_SAMPLES = 1 << 24  # Cycles' limit
+MAX_RESOLUTION = 8192
 
 
 @dataclass(frozen=True)
@@ -422,20 +455,57 @@ class Settings:
     bounces: int = MODE_BOUNCES
     truth_bounces: int = TRUTH_BOUNCES
     quality: str = "custom"
+    backends: tuple = (TRUTH_BACKEND,)
+    trade_samples: tuple = ()
+    truth_trade_samples: tuple = ()
+    eevee_samples: int = 16
+    eevee_trade_samples: tuple = ()
 
     def validate(self):
-        if self.resolution < 8:
-            raise SpecError(f"resolution {self.resolution} is too small (at least 8 px)")
-        if self.samples < 1 or self.truth_samples < 1:
-            raise SpecError("samples and truth samples must be at least 1")
+        if not isinstance(self.resolution, int) or not 8 <= self.resolution <= MAX_RESOLUTION:
+            raise SpecError(f"resolution {self.resolution} is out of range (8 to {MAX_RESOLUTION} px)")
+        for name, v in (("samples", self.samples), ("truth samples", self.truth_samples),
+                        ("EEVEE samples", self.eevee_samples)):
+            if not isinstance(v, int) or not 1 <= v <= MAX_SAMPLES:
+                raise SpecError(f"{name} {v} is out of range (1 to {MAX_SAMPLES})")
+        if not self.sets:
+            raise SpecError(f"no set chosen; choose from {', '.join(SETS)}")
         for s in self.sets:
             if s not in SETS:
                 raise SpecError(f"unknown set {s!r}; choose from {', '.join(SETS)}")
         for m in self.modes:
             if m not in ALL_MODES:
                 raise SpecError(f"unknown mode {m!r}; choose from {', '.join(ALL_MODES)}")
-        if len(set(self.truth_seeds)) != 2:
-            raise SpecError("the noise floor needs exactly two different truth seeds")
+        if self.per_set is not None and (not isinstance(self.per_set, int) or self.per_set < 1):
+            raise SpecError(f"cases per set must be at least 1, got {self.per_set}")
+        if len(set(self.truth_seeds)) != 2 or TRADE_SEED in self.truth_seeds:
+            raise SpecError(f"the noise floor needs exactly two different truth seeds, other than {TRADE_SEED}")
+        if self.modes and not self.backends:
+            raise SpecError(f"no backend chosen; choose from {', '.join(BACKENDS)}")
+        for b in self.backends:
+            if b not in BACKENDS:
+                raise SpecError(f"unknown backend {b!r}; choose from {', '.join(BACKENDS)}, all")
+        if len(set(self.backends)) != len(self.backends):
+            raise SpecError(f"backend listed twice: {', '.join(self.backends)}")
+        for name, counts, low, top in (("trade samples", self.trade_samples, 1, self.samples),
+                                       ("truth trade samples", self.truth_trade_samples, 1, MAX_SAMPLES),
+                                       ("EEVEE trade samples", self.eevee_trade_samples, 1, self.eevee_samples)):
+            for n in counts:
+                if not isinstance(n, int) or not low <= n <= top:
+                    raise SpecError(f"{name}: {n} is out of range ({low} to {top})")
+            if len(set(counts)) != len(counts):
+                raise SpecError(f"{name}: a sample count is listed twice ({counts})")
+        return self
+
+    def samples_for(self, backend):
+        """Samples of a mode render on ``backend``."""
+        return self.eevee_samples if backend == "eevee" else self.samples
+
+    def trade_counts(self, backend):
+        """Sample counts of a mode's speed/accuracy curve on ``backend``, ascending, the main render
+        included; () when the run draws no trade."""
+        small = self.eevee_trade_samples if backend == "eevee" else self.trade_samples
+        return tuple(sorted(set(small) | {self.samples_for(backend)})) if small else ()
 
     def to_dict(self):
         d = dataclasses.asdict(self)
@@ -448,29 +518,18 @@ def settings_for(quality, **overrides):
         raise SpecError(f"unknown quality {quality!r}; choose from {', '.join(QUALITIES)}")
     base = dict(QUALITIES[quality])
     base.update({k: v for k, v in overrides.items() if v is not None})
+    for samples, trade in (("samples", "trade_samples"), ("eevee_samples", "eevee_trade_samples")):
+        if overrides.get(samples) is not None and overrides.get(trade) is None:
+            # A preset's curve is for its own sample count: keep the counts below the new one.
+            base[trade] = tuple(n for n in base[trade] if n < base[samples])
     s = Settings(quality=quality, **base)
     s.validate()
     return s
 
 
 def truth_key(description):
-    """Cache key of a truth render: SHA-256 of its canonical JSON description.
-
-    ``description`` must hold everything that changes the truth's pixels
-    (the truth stack, resolution, samples, seed, bounces, stage, Blender
-    version, TRUTH_VERSION, a fingerprint of the built materials); the
-    Blender side assembles it.
-    """
-    text = json.dumps(description, sort_keys=True, separators=(",", ":"), default=_json_default)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:24]
-
-
-def _json_default(obj):
-    if dataclasses.is_dataclass(obj):
-        return dataclasses.asdict(obj)
-    if isinstance(obj, tuple):
-        return list(obj)
-    raise TypeError(f"cannot describe {type(obj).__name__} in a cache key")
+    """Cache key of a truth render (``comparison_keys.truth_key``)."""
+    return keys.truth_key(description)
 
 
 # -- progress ----------------------------------------------------------------------
@@ -479,236 +538,45 @@ def _json_default(obj):
 class Progress:
     """Per-render progress line with elapsed time and a remaining estimate.
 
-    Each job is estimated as OVERHEAD + rate x samples x pixels, with one
-    rate for truth renders and one for BSDF renders, each the measured mean
-    so far (a prior until the first of its kind finishes). Cached truths
-    are jobs of zero work and cost nothing. Measured here (2 shared cores,
-    OSL): a render call costs 1-2 s before its first sample (sync, OSL
-    compile), a 64^2 truth sample 0.013-0.035 s.
+    Each job is ``(kind, work)``: estimated as OVERHEAD + rate(kind) x work, work being
+    samples x pixels, with one rate per kind ("truth", or a backend: "osl", "native",
+    "eevee"), each the measured mean so far (a prior until the first of its kind
+    finishes). Cached truths are jobs of zero work and cost nothing. Measured here
+    (2 shared cores, OSL): a render call costs 1-2 s before its first sample (sync,
+    OSL compile), a 64^2 truth sample 0.013-0.035 s.
     """
 
     OVERHEAD = 1.5
-    PRIOR = {"truth": 0.035 / (64 * 64), "mode": 0.004 / (64 * 64)}  # s per sample-pixel
+    PRIOR = {"truth": 0.035 / (64 * 64), "mode": 0.004 / (64 * 64), "eevee": 1.0 / (64 * 64)}
 
     def __init__(self, jobs, log):
-        self.jobs = jobs  # list of (kind, samples*pixels)
+        self.jobs = list(jobs)  # list of (kind, samples*pixels)
         self.log = log
         self.done = 0
         self.start = time.perf_counter()
-        self.spent = {"truth": [0.0, 0.0], "mode": [0.0, 0.0]}  # seconds past overhead, work
+        self.spent = {}  # kind -> [seconds past overhead, work]
 
     def rate(self, kind):
-        s, w = self.spent[kind]
-        return s / w if w > 0 else self.PRIOR[kind]
+        s, w = self.spent.get(kind, (0.0, 0.0))
+        return s / w if w > 0 else self.PRIOR.get(kind, self.PRIOR["mode"])
+
+    def remaining(self, start):
+        """Estimated seconds of jobs[start:]."""
+        return sum(self.OVERHEAD + self.rate(k) * w for k, w in self.jobs[start:] if w > 0)
 
     def finish(self, index, seconds, label, counted=True):
         kind, work = self.jobs[index]
-        if counted and seconds > 0:
-            self.spent[kind][0] += max(0.0, seconds - self.OVERHEAD)
-            self.spent[kind][1] += work
+        if counted and seconds > 0 and work > 0:
+            spent = self.spent.setdefault(kind, [0.0, 0.0])
+            spent[0] += max(0.0, seconds - self.OVERHEAD)
+            spent[1] += work
         self.done += 1
-        # A job of no work is a cached truth: no render call, no overhead.
-        left = sum(self.OVERHEAD + self.rate(k) * w for k, w in self.jobs[index + 1:] if w > 0)
         elapsed = time.perf_counter() - self.start
         self.log(f"[{self.done}/{len(self.jobs)}] {label}: {seconds:.1f} s   elapsed {hms(elapsed)}"
-                 f"   remaining ~{hms(left)}")
+                 f"   remaining ~{hms(self.remaining(index + 1))}")
 
 
 def hms(s):
     """Seconds as m:ss (or h:mm:ss)."""
     s = int(round(s))
     return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
-
-
-# -- report ------------------------------------------------------------------------
-
-# The metric the summary ranks modes by. Downsampled RMSE divides the truth's
-# per-pixel noise by the block size while keeping errors of shape and colour.
-PRIMARY_METRIC = "rmse_down4"
-SUMMARY_METRICS = ("rmse", "rmse_down4", "region_mean_rel_error", "mean_rel_error", "flip")
-
-
-def summarize(records):
-    """Per-mode means over cases: {mode: {metric: mean, "seconds": mean, "cases": n}}."""
-    out = {}
-    for mode in ALL_MODES + (GROUND_TRUTH,):
-        rs = [r for r in records if r.get("mode") == mode and r.get("ok", True)]
-        if not rs:
-            continue
-        row = {"cases": len(rs), "seconds": _mean([r.get("seconds") for r in rs]),
-               "samples": _mean([r.get("samples") for r in rs]),
-               "seconds_per_sample": _mean([r.get("seconds_per_sample") for r in rs])}
-        for m in SUMMARY_METRICS:
-            row[m] = _mean([r.get(m) for r in rs])
-            row["noise_floor_" + m] = _mean([r.get("noise_floor_" + m) for r in rs])
-        out[mode] = row
-    return out
-
-
-def _records_by_case(records, modes, metric):
-    """{(set, case): {mode: record}} of the records of ``modes`` that have ``metric``."""
-    by_case = {}
-    for r in records:
-        if r.get("mode") in modes and r.get(metric) is not None:
-            by_case.setdefault((r["set"], r["case"]), {})[r["mode"]] = r
-    return by_case
-
-
-def findings(records, metric=PRIMARY_METRIC):
-    """Cases where a coating mode (or Auto) is less accurate than Fresnel Blend by more than the truth noise."""
-    out = []
-    for (set_name, case), modes in _records_by_case(records, ALL_MODES, metric).items():
-        fb = modes.get("FRESNEL_BLEND")
-        if fb is None:
-            continue
-        floor = fb.get("noise_floor_" + metric) or 0.0
-        for mode in ("ROUGH_COATING", "SMOOTH_COATING", "AUTO"):
-            r = modes.get(mode)
-            if r is not None and r[metric] - fb[metric] > floor:
-                out.append({"set": set_name, "case": case, "mode": mode, "metric": metric,
-                            "error": r[metric], "fresnel_blend_error": fb[metric], "noise_floor": floor})
-    return out
-
-
-def auto_findings(records, metric=PRIMARY_METRIC):
-    """Cases where Auto's choice is less accurate than the best explicit mode by more than the truth noise."""
-    out = []
-    for (set_name, case), modes in _records_by_case(records, LAYER_MODES, metric).items():
-        auto = modes.get("AUTO")
-        explicit = {m: r for m, r in modes.items() if m != "AUTO"}
-        if auto is None or not explicit:
-            continue
-        best = min(explicit, key=lambda m: explicit[m][metric])
-        floor = auto.get("noise_floor_" + metric) or 0.0
-        if auto[metric] - explicit[best][metric] > floor:
-            out.append({"set": set_name, "case": case, "resolved": auto.get("resolved_mode"), "metric": metric,
-                        "error": auto[metric], "best_mode": best, "best_error": explicit[best][metric],
-                        "noise_floor": floor})
-    return out
-
-
-def _mean(values):
-    vs = [v for v in values if isinstance(v, (int, float)) and math.isfinite(v)]
-    return sum(vs) / len(vs) if vs else None
-
-
-def _ms(seconds):
-    return "–" if seconds is None else f"{1000.0 * seconds:.2f}"
-
-
-def _fmt(v, digits=4):
-    if v is None:
-        return "–"
-    if isinstance(v, float):
-        return f"{v:.{digits}f}"
-    return str(v)
-
-
-def report_markdown(records, failures, settings, sheets, total_seconds, blender_version=""):
-    """The run's Markdown report: summary per mode, per-set tables, findings, failures.
-
-    ``sheets`` maps set name to the contact sheet's path relative to the report.
-    """
-    lines = ["# Lama Layers: comparison set against the geometric ground truth", ""]
-    lines.append(f"Quality `{settings.get('quality')}`: {settings.get('resolution')}² px, "
-                 f"{settings.get('samples')} spp per mode, truth {settings.get('truth_samples')} spp × "
-                 f"{len(settings.get('truth_seeds', ()))} seeds; Blender {blender_version}; "
-                 f"run took {total_seconds / 60:.1f} min.")
-    lines.append("")
-    lines.append("Errors are against the ground truth (two-seed average), over the object's pixels. "
-                 "`noise floor` is the error the truth's own noise gives a perfect render "
-                 "(`lama_layers.core.metrics.noise_floor`): differences below it are not real.")
-    lines.append("")
-    lines.append("## Summary: error and time per mode, mean over all cases")
-    lines.append("")
-    summary = summarize(records)
-    lines.append("| mode | cases | RMSE | RMSE 4×4 (floor) | mean-luminance error (floor) | mean rel. error "
-                 "| FLIP (floor) | seconds | ms per sample | spp |")
-    lines.append("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for mode, row in summary.items():
-        if mode == GROUND_TRUTH:
-            continue
-        lines.append(
-            f"| {MODE_LABELS[mode]} | {row['cases']} | {_fmt(row['rmse'])} "
-            f"| {_fmt(row['rmse_down4'])} ({_fmt(row['noise_floor_rmse_down4'])}) "
-            f"| {_fmt(row['region_mean_rel_error'], 4)} ({_fmt(row['noise_floor_region_mean_rel_error'], 4)}) "
-            f"| {_fmt(row['mean_rel_error'], 3)} | {_fmt(row['flip'], 3)} ({_fmt(row['noise_floor_flip'], 3)}) "
-            f"| {_fmt(row['seconds'], 2)} | {_ms(row['seconds_per_sample'])} | {_fmt(row['samples'], 0)} |")
-    if GROUND_TRUTH in summary:
-        row = summary[GROUND_TRUTH]
-        per_sample = row["seconds"] / row["samples"] if row["seconds"] and row["samples"] else None
-        lines.append(f"| {MODE_LABELS[GROUND_TRUTH]} | {row['cases']} | – | – | – | – | – "
-                     f"| {_fmt(row['seconds'], 2)} | {_ms(per_sample)} | {_fmt(row['samples'], 0)} |")
-    lines.append("")
-    lines.append("`seconds` is the whole render call; `ms per sample` leaves out its fixed cost (scene sync, OSL "
-                 "compile), measured by a 1-sample render of the same material. Ground-truth seconds are the "
-                 "original render time of both seeds, also when read from the cache. The mode renders carry "
-                 "their own sampling noise too (not in the floor).")
-    lines.append("")
-    truths = [r for r in records if r.get("mode") == GROUND_TRUTH]
-    if truths:
-        lines.append("## Ground-truth noise (measured from its two seeds)")
-        lines.append("")
-        lines.append("`seed-to-seed RMSE` compares the two truth renders pixel by pixel (the figure DESIGN.md "
-                     "quotes); the floors are what the two-seed average's own noise adds to each error.")
-        lines.append("")
-        lines.append("| case | spp per seed | seed-to-seed RMSE | floor RMSE | floor RMSE 4×4 | floor mean-lum. | "
-                     "floor FLIP | seconds | cached |")
-        lines.append("|---|---:|---:|---:|---:|---:|---:|---:|---|")
-        for r in truths:
-            lines.append(f"| {r['set']}/{r['case']} | {r.get('samples_per_seed')} | {_fmt(r.get('truth_seed_rmse'))} "
-                         f"| {_fmt(r.get('noise_floor_rmse'))} | {_fmt(r.get('noise_floor_rmse_down4'))} "
-                         f"| {_fmt(r.get('noise_floor_region_mean_rel_error'), 4)} "
-                         f"| {_fmt(r.get('noise_floor_flip'), 3)} | {_fmt(r.get('seconds'), 1)} "
-                         f"| {'yes' if r.get('cached') else 'no'} |")
-        lines.append("")
-    found = findings(records)
-    lines.append("## Findings: a coating mode less accurate than Fresnel Blend")
-    lines.append("")
-    if found:
-        lines.append(f"Cases where the mode's {PRIMARY_METRIC} exceeds Fresnel Blend's by more than the noise floor:")
-        lines.append("")
-        for f in found:
-            lines.append(f"- `{f['set']}/{f['case']}` {MODE_LABELS[f['mode']]}: {f['error']:.4f} vs Fresnel Blend "
-                         f"{f['fresnel_blend_error']:.4f} (floor {f['noise_floor']:.4f})")
-    else:
-        lines.append("None in this run.")
-    lines.append("")
-    auto = auto_findings(records)
-    lines.append("## Findings: Auto's choice is not the most accurate mode")
-    lines.append("")
-    if auto:
-        for f in auto:
-            resolved = " > ".join(MODE_LABELS.get(m, m) for m in (f["resolved"] or []))
-            lines.append(f"- `{f['set']}/{f['case']}` Auto ({resolved}): {f['error']:.4f} vs "
-                         f"{MODE_LABELS[f['best_mode']]} {f['best_error']:.4f} (floor {f['noise_floor']:.4f})")
-    else:
-        lines.append("None in this run.")
-    lines.append("")
-    for set_name in SETS:
-        rs = [r for r in records if r.get("set") == set_name]
-        if not rs:
-            continue
-        lines.append(f"## Set `{set_name}`")
-        lines.append("")
-        if set_name in sheets:
-            lines.append(f"![{set_name} contact sheet]({sheets[set_name]})")
-            lines.append("")
-        lines.append("| case | mode | RMSE | RMSE 4×4 | floor | mean-lum. err | mean rel. | FLIP | s |")
-        lines.append("|---|---|---:|---:|---:|---:|---:|---:|---:|")
-        for r in rs:
-            if r["mode"] == GROUND_TRUTH:
-                continue
-            lines.append(f"| {r['case']} | {MODE_LABELS[r['mode']]} | {_fmt(r.get('rmse'))} "
-                         f"| {_fmt(r.get('rmse_down4'))} "
-                         f"| {_fmt(r.get('noise_floor_rmse_down4'))} | {_fmt(r.get('region_mean_rel_error'), 3)} "
-                         f"| {_fmt(r.get('mean_rel_error'), 3)} | {_fmt(r.get('flip'), 3)} "
-                         f"| {_fmt(r.get('seconds'), 2)} |")
-        lines.append("")
-    if failures:
-        lines.append("## Failures")
-        lines.append("")
-        for f in failures:
-            lines.append(f"- `{f['set']}/{f['case']}` {f['mode']}: {f['error']}")
-        lines.append("")
-    return "\n".join(lines) + "\n"

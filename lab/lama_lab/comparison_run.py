@@ -1,39 +1,14 @@
-"""The comparison set in Cycles: one lookdev stage, the geometric ground truth, the peer.
+"""The comparison set's renders: the truth, mode and merge steps, and one whole run.
 
-``scripts/comparison_set.py`` is argument parsing around :func:`run`; the
-cases, the truth's layer model and the report live in the bpy-free
-``lama_layers.core.comparison``.
+``scripts/comparison_set.py`` is argument parsing around :func:`run`. The steps
+and their tasks are planned in the bpy-free ``comparison_plan`` (its docstring
+says what each writes); the stage and the truth's geometry are
+``comparison_stage``; the truth cache and its key ``comparison_cache``; the
+report ``comparison_report``; the trade plot ``tradeplot``.
 
-The stage
-    A unit UV sphere, a camera, an environment (a soft sky/ground gradient)
-    and one large AREA key light. No sun or point lights: light from a delta
-    lamp reaching the base through a *smooth* shell is a caustic path that
-    next-event estimation cannot sample (DESIGN.md, "References that measure
-    accuracy"), so the truth would be missing it. Every light here is hit by
-    BSDF sampling too, so the truth is unbiased (and noisy); no shadow
-    caustics (MNEE: it halved the mean of a measured truth scene).
-
-The ground truth
-    The base object (scale 1) carries the base material built with
-    ``outside_ior`` = the IOR of the layer above it. Each coating layer is a
-    closed sphere mesh around it, shell k (counted from the inside, k = 1..n)
-    at scale 1 + k * SHELL_GAP, so every shell is SHELL_GAP thick. A shell's
-    surface is a Glass BSDF (multiscatter GGX, like Lama's ``multi_ggx``) with
-    the layer's IOR relative to the medium outside it and the layer's
-    roughness, bumped by the same ``api.add_bump`` noise the Lama top uses
-    (object coordinates: all objects share one unit-sphere mesh and differ by
-    object scale, so the noise pattern is the same on every one). Its Volume
-    output is a Volume Absorption with the layer's optical depth spread over
-    the shell's thickness (``core.comparison.shell_densities``). The Lama
-    renders put the layered material on a sphere of the outer shell's size,
-    so truth and modes have the same silhouette.
-
-    Volume Absorption convention (*measured*, Blender 5.0.1, 16^2 slab of
-    thickness L = 0.5 through a Transparent BSDF, background 1): transmittance
-    exp(-(1 - Color) * Density * L), to 3e-6 for Color (0.2, 0.5, 0.8),
-    Density 2 -- so sigma_a = (1 - Color) * Density. A slab inside a slab
-    transmits exp(-(sigma_1 + sigma_2) L) (within 0.4 %): nested volumes add.
-    To get a per-channel sigma: Density = max_c sigma_c, Color_c = 1 - sigma_c / Density.
+A single run is the three steps in one process, so a run merged from chunks
+run anywhere (one farm task each) gives the same ``metrics.json`` as a single
+run with the same settings, up to the measured times.
 """
 
 import json
@@ -46,718 +21,274 @@ import traceback
 import bpy
 import numpy as np
 
-from lama_layers import api
 from lama_layers.core import specs
 
 from . import comparison as cmp
-from . import metrics, render, sheets
+from . import comparison_plan as plan
+from . import comparison_report as report
+from . import images, metrics, render, sheets, tradeplot
+from .comparison_cache import TruthCache, truth_description
+from .comparison_scratch import remove_scratch, scratch_dir
+from .comparison_stage import (
+    STAGE,
+    ComparisonError,
+    build_stage,
+    clear_materials,
+    save_stage,
+    setup_mode,
+    setup_peer,
+    setup_truth,
+)
 
-STAGE_VERSION = 4
-# Shell thickness relative to the sphere radius. The Lama renders use a sphere
-# of the outer shell's size, so the truth's base sits this much deeper.
-# Measured (64^2, gold, IOR 1 = no interface, so truth and mode should agree):
-# a gap of 0.01 alone gave a 4x4-block RMSE of 0.0195 -- the reflected horizon
-# moves with the radius -- against 0.0014 at equal radii (the noise floor is
-# 0.0009). 0.001 shifts the image by ~0.03 px at 64^2 and leaves the volume
-# homogeneous, which Cycles integrates analytically whatever its density.
-SHELL_GAP = 0.001
-STAGE = {
-    "version": STAGE_VERSION,
-    "sphere": {"segments": 128, "rings": 64, "radius": 1.0},
-    "shell_gap": SHELL_GAP,
-    "camera": {"location": (0.0, -5.7, 0.9), "target": (0.0, 0.0, 0.0), "lens": 85.0, "sensor": 36.0},
-    # A large square key light up left in front. Light reaches the truth's base only through
-    # BSDF-sampled paths that escape the shell and hit it, so the key light's radiance sets the
-    # truth's noise. Measured (48^2, 128 spp, gold under IOR 1.5, 4x4-downsampled noise floor
-    # relative to the mean luminance): size 3 m / 500 W / sky 1.0: 3.4 %; size 6 / 500 W: 2.1 %;
-    # size 4 / 250 W / sky 1.8: 1.8 % with a still compact highlight (chosen); no key: 0.6 %.
-    "key_light": {"location": (-3.2, -3.6, 3.8), "size": 4.0, "power": 250.0},
-    # Environment: ground (below), horizon and zenith colours of a vertical gradient.
-    "world": {"ground": (0.05, 0.045, 0.04), "horizon": (0.55, 0.55, 0.55), "zenith": (0.20, 0.30, 0.55),
-              "strength": 1.8},
-}
-SCENE_NAME = "Lama Comparison"
-OBJECT_NAME = "Lama Object"
-TRUTH_BASE_NAME = "Truth Base"
-TRUTH_SHELL_NAME = "Truth Shell {}"
-MAX_SHELLS = 2
-STAGE_SAVE_BOUNCES = 32  # enough for the truth shells, should an artist unhide them
 SHEET_TILE = 128  # contact-sheet tiles of smaller renders are enlarged (nearest) to about this size
+FLIP_MISSING = ("flip-evaluator is not installed in this Python (`pip install flip-evaluator`, or run with "
+                ".venv/bin/python): the report has no FLIP column; every other metric is complete.")
 
+__all__ = ["ComparisonError", "TruthCache", "RunResult", "run", "run_truth_task", "run_case", "merge",
+           "render_to", "truth_key_for", "STAGE"]
 
-class ComparisonError(RuntimeError):
-    """A case could not be rendered or compared; the message says which and why."""
 
+# -- rendering ---------------------------------------------------------------------------
 
-# -- stage ------------------------------------------------------------------------
 
+def configure(stage, samples, seed, bounces, resolution, backend=cmp.TRUTH_BACKEND):
+    render.configure(stage.scene, backend=cmp.RENDERER[backend], samples=samples,
+                     resolution=(resolution, resolution), seed=seed, bounces=bounces)
 
-class Stage:
-    """Handles of the stage's scene and objects (see the module docstring)."""
 
-    def __init__(self, scene):
-        self.scene = scene
-        self.obj = bpy.data.objects[OBJECT_NAME]
-        self.base = bpy.data.objects[TRUTH_BASE_NAME]
-        self.shells = [bpy.data.objects[TRUTH_SHELL_NAME.format(k)] for k in range(1, MAX_SHELLS + 1)]
-        self._masks = {}
-
-    def show_object(self, n_shells):
-        """Show the Lama object at the size of an ``n_shells`` truth; hide the truth."""
-        s = 1.0 + SHELL_GAP * n_shells
-        self.obj.scale = (s, s, s)
-        self.obj.hide_render = False
-        for o in [self.base, *self.shells]:
-            o.hide_render = True
-
-    def show_truth(self, n_shells):
-        self.obj.hide_render = True
-        self.base.hide_render = False
-        for k, o in enumerate(self.shells, start=1):
-            o.hide_render = k > n_shells
-
-    def mask(self, n_shells, resolution):
-        """Object pixels (HxW bool): fully covered by the sphere at this size.
-
-        Rendered once per size with a transparent film (alpha = coverage);
-        pixels with alpha < 0.999 are silhouette, where the background mixes in.
-        """
-        key = (n_shells, resolution)
-        if key not in self._masks:
-            self.show_object(n_shells)
-            mat = bpy.data.materials.new(".lama_mask")
-            previous = self.obj.material_slots[0].material
-            self.obj.material_slots[0].material = mat
-            try:
-                render.configure(self.scene, samples=4, resolution=(resolution, resolution), seed=0,
-                                        bounces=1, transparent=True)
-                px, _ = render.render_exr(self.scene, os.path.join(_tmpdir(), "mask.exr"))
-            finally:
-                self.scene.render.film_transparent = False
-                self.obj.material_slots[0].material = previous
-                bpy.data.materials.remove(mat)
-            self._masks[key] = px[..., 3] >= 0.999
-        return self._masks[key]
-
-
-_TMP = None
-
-
-def _tmpdir():
-    global _TMP
-    if _TMP is None:
-        import tempfile
-
-        _TMP = tempfile.mkdtemp(prefix="lama_comparison_")
-    return _TMP
-
-
-def _unit_sphere_mesh():
-    import bmesh  # here, not at the top: the bpy wheel makes bmesh importable only once bpy is
-
-    sp = STAGE["sphere"]
-    mesh = bpy.data.meshes.new("Lama Sphere")
-    bm = bmesh.new()
-    try:
-        bmesh.ops.create_uvsphere(bm, u_segments=sp["segments"], v_segments=sp["rings"], radius=sp["radius"])
-        for f in bm.faces:
-            f.smooth = True
-        bm.to_mesh(mesh)
-    finally:
-        bm.free()
-    mesh.materials.append(None)
-    return mesh
-
-
-def _look_at(obj, target):
-    from mathutils import Vector
-
-    direction = Vector(target) - obj.location
-    obj.rotation_euler = direction.to_track_quat("-Z", "Y").to_euler()
-
-
-def build_world(scene):
-    w = STAGE["world"]
-    world = bpy.data.worlds.new("Lama Comparison Sky")
-    scene.world = world
-    nt = world.node_tree
-    nt.nodes.clear()
-    out = nt.nodes.new("ShaderNodeOutputWorld")
-    bg = nt.nodes.new("ShaderNodeBackground")
-    bg.inputs["Strength"].default_value = w["strength"]
-    # Direction -> z in [-1, 1] -> ramp ground | horizon | zenith. The world's
-    # Generated coordinate is the normalised view direction.
-    coords = nt.nodes.new("ShaderNodeTexCoord")
-    sep = nt.nodes.new("ShaderNodeSeparateXYZ")
-    remap = nt.nodes.new("ShaderNodeMapRange")
-    remap.inputs["From Min"].default_value = -1.0
-    remap.inputs["From Max"].default_value = 1.0
-    ramp = nt.nodes.new("ShaderNodeValToRGB")
-    els = ramp.color_ramp.elements
-    els[0].position, els[0].color = 0.0, (*w["ground"], 1.0)
-    els[1].position, els[1].color = 0.49, (*w["ground"], 1.0)
-    e = els.new(0.51)
-    e.color = (*w["horizon"], 1.0)
-    e = els.new(1.0)
-    e.color = (*w["zenith"], 1.0)
-    nt.links.new(coords.outputs["Generated"], sep.inputs["Vector"])
-    nt.links.new(sep.outputs["Z"], remap.inputs["Value"])
-    nt.links.new(remap.outputs["Result"], ramp.inputs["Fac"])
-    nt.links.new(ramp.outputs["Color"], bg.inputs["Color"])
-    nt.links.new(bg.outputs["Background"], out.inputs["Surface"])
-    return world
-
-
-def build_stage(fresh=True):
-    """Build the stage by code (the builder is the source of truth); return a :class:`Stage`.
-
-    ``fresh`` loads an empty file first, so the saved stage holds nothing else.
-    """
-    if fresh:
-        bpy.ops.wm.read_homefile(use_empty=True)
-    scene = bpy.context.scene
-    scene.name = SCENE_NAME
-    mesh = _unit_sphere_mesh()
-
-    def add(name, scale=1.0):
-        obj = bpy.data.objects.new(name, mesh)
-        # Materials on the object, not the shared mesh, so each object has its own.
-        obj.material_slots[0].link = "OBJECT"
-        obj.scale = (scale, scale, scale)
-        scene.collection.objects.link(obj)
-        return obj
-
-    add(OBJECT_NAME)
-    add(TRUTH_BASE_NAME).hide_render = True
-    for k in range(1, MAX_SHELLS + 1):
-        add(TRUTH_SHELL_NAME.format(k), 1.0 + SHELL_GAP * k).hide_render = True
-
-    c = STAGE["camera"]
-    cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
-    cam.data.lens = c["lens"]
-    cam.data.sensor_width = c["sensor"]
-    cam.location = c["location"]
-    _look_at(cam, c["target"])
-    scene.collection.objects.link(cam)
-    scene.camera = cam
-
-    k = STAGE["key_light"]
-    light = bpy.data.lights.new("Key", "AREA")
-    light.shape = "SQUARE"
-    light.size = k["size"]
-    light.energy = k["power"]
-    key = bpy.data.objects.new("Key Light", light)
-    key.location = k["location"]
-    _look_at(key, (0.0, 0.0, 0.0))
-    scene.collection.objects.link(key)
-
-    build_world(scene)
-    render.configure(scene)
-    return Stage(scene)
-
-
-def save_stage(stage, path):
-    """Save the stage as a .blend artists can open: a neutral Principled sphere, truth objects hidden."""
-    mat = bpy.data.materials.get("Neutral") or bpy.data.materials.new("Neutral")
-    stage.show_object(0)
-    stage.obj.material_slots[0].material = mat
-    for o in [stage.base, *stage.shells]:
-        o.hide_viewport = True
-    # Saved with settings for a look in the viewport or an F12 render, not the run's tiny ones.
-    render.configure(stage.scene, samples=128, resolution=(512, 512), bounces=STAGE_SAVE_BOUNCES)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    bpy.ops.wm.save_as_mainfile(filepath=os.path.abspath(path), copy=True, compress=True)
-    for o in [stage.base, *stage.shells]:
-        o.hide_viewport = False
-
-
-# -- materials of the three kinds of render ----------------------------------------
-
-
-def _assign(obj, mat):
-    old = obj.material_slots[0].material
-    obj.material_slots[0].material = mat
-    if old is not None and old.users == 0:
-        bpy.data.materials.remove(old)
-
-
-def clear_materials(stage):
-    for o in [stage.obj, stage.base, *stage.shells]:
-        _assign(o, None)
-
-
-def setup_mode(stage, case, mode):
-    """The case's Lama material in ``mode`` on the Lama object."""
-    n = len(case.truth().shells)
-    stage.show_object(n)
-    _assign(stage.obj, api.build_material(f"{case.name} {mode}", case.spec(mode)))
-
-
-def setup_peer(stage, case):
-    """Principled BSDF with coat, set as ``core.comparison.principled_equivalent`` says."""
-    inputs, bumps = case.peer()
-    mat = bpy.data.materials.new(f"{case.name} {cmp.PEER}")
-    nt = mat.node_tree
-    nt.nodes.clear()
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    p = nt.nodes.new("ShaderNodeBsdfPrincipled")
-    p.distribution = "MULTI_GGX"
-    sockets = {s.identifier: s for s in p.inputs}
-    for ident, value in inputs.items():
-        sock = sockets[ident]
-        if isinstance(value, tuple) and len(sock.default_value) == 4:
-            value = (*value, 1.0)
-        sock.default_value = value
-    for ident, bump in bumps.items():
-        if bump is not None:
-            nt.links.new(api.add_bump(nt, bump, (-300, -300)), sockets[ident])
-    nt.links.new(p.outputs["BSDF"], out.inputs["Surface"])
-    stage.show_object(len(case.truth().shells))
-    _assign(stage.obj, mat)
-
-
-def shell_material(name, shell, sigma):
-    """Glass (or, without an interface, Transparent) surface plus Volume Absorption ``sigma`` (RGB, 1/length)."""
-    mat = bpy.data.materials.new(name)
-    nt = mat.node_tree
-    nt.nodes.clear()
-    out = nt.nodes.new("ShaderNodeOutputMaterial")
-    if shell.has_interface:
-        surf = nt.nodes.new("ShaderNodeBsdfGlass")
-        surf.distribution = "MULTI_GGX"
-        surf.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
-        surf.inputs["IOR"].default_value = shell.ior_relative
-        surf.inputs["Roughness"].default_value = shell.roughness
-        if shell.bump is not None:
-            nt.links.new(api.add_bump(nt, shell.bump, (-300, -300)), surf.inputs["Normal"])
-    else:
-        # Relative IOR 1: no interface, physically and numerically (Cycles'
-        # refraction is singular at IOR 1); the absorbing interior stays.
-        surf = nt.nodes.new("ShaderNodeBsdfTransparent")
-        surf.inputs["Color"].default_value = (1.0, 1.0, 1.0, 1.0)
-    nt.links.new(surf.outputs["BSDF"], out.inputs["Surface"])
-    density = max(sigma)
-    if density > 0.0:
-        vol = nt.nodes.new("ShaderNodeVolumeAbsorption")
-        # sigma_a = (1 - Color) * Density (measured, module docstring).
-        vol.inputs["Color"].default_value = (*[1.0 - s / density for s in sigma], 1.0)
-        vol.inputs["Density"].default_value = density
-        nt.links.new(vol.outputs["Volume"], out.inputs["Volume"])
-    return mat
-
-
-def setup_truth(stage, case):
-    stack = case.truth()
-    n = len(stack.shells)
-    if n > MAX_SHELLS:
-        raise ComparisonError(f"{case.name}: {n} layers; the stage has {MAX_SHELLS} shells")
-    stage.show_truth(n)
-    thickness = SHELL_GAP * STAGE["sphere"]["radius"]
-    sigmas = cmp.shell_densities(stack, thickness)
-    _assign(stage.base, api.build_material(f"{case.name} truth base", stack.base, outside_ior=stack.base_outside_ior))
-    # Shells are listed outermost first; shell object k (from the inside) is stack.shells[n - k].
-    for k in range(1, n + 1):
-        i = n - k
-        _assign(stage.shells[k - 1], shell_material(f"{case.name} truth shell {k}", stack.shells[i], sigmas[i]))
-    for k in range(n + 1, MAX_SHELLS + 1):
-        _assign(stage.shells[k - 1], None)
-    return stack
-
-
-# -- cache of truth renders ---------------------------------------------------------
-
-_SKIP_PROPS = {
-    "rna_type", "name", "label", "location", "location_absolute", "width", "height", "dimensions", "select",
-    "show_options", "show_preview", "show_texture", "hide", "mute", "use_custom_color", "color", "parent",
-    "bl_idname", "bl_label", "bl_description", "bl_icon", "bl_static_type", "bl_width_default", "bl_width_min",
-    "bl_width_max", "bl_height_default", "bl_height_min", "bl_height_max", "type", "inputs", "outputs",
-    "internal_links", "bytecode", "bytecode_hash", "filepath", "warning_propagation", "color_tag",
-}
-
-
-def tree_fingerprint(tree, _depth=0):
-    """What a node tree computes, as JSON-able data: node types, settings, unlinked input
-    values, links, nested groups and OSL script text -- not names or layout.
-
-    Part of the truth cache key, so a change to how the add-on builds the
-    truth's base material (its nodes or OSL) invalidates cached truths.
-    """
-    if _depth > 16:
-        raise ComparisonError(f"node tree {tree.name!r} nests groups deeper than 16")
-    nodes = list(tree.nodes)
-    index = {n.name: i for i, n in enumerate(nodes)}
-    out = []
-    for n in nodes:
-        entry = [n.bl_idname]
-        for p in n.bl_rna.properties:
-            if p.identifier in _SKIP_PROPS:
-                continue
-            v = getattr(n, p.identifier, None)
-            if p.type == "POINTER":
-                if isinstance(v, bpy.types.NodeTree):
-                    entry.append(["tree", tree_fingerprint(v, _depth + 1)])
-                elif isinstance(v, bpy.types.Text):
-                    entry.append(["text", v.as_string()])
-                elif v is not None and p.identifier not in ("node_tree",):
-                    entry.append([p.identifier, type(v).__name__])
-            elif p.type in ("BOOLEAN", "INT", "FLOAT", "STRING", "ENUM") and not p.is_readonly:
-                entry.append([p.identifier, _plain(v)])
-        for s in n.inputs:
-            if not s.is_linked and hasattr(s, "default_value"):
-                entry.append([s.identifier, _plain(s.default_value)])
-        out.append(entry)
-    links = sorted([index[lk.from_node.name], lk.from_socket.identifier,
-                    index[lk.to_node.name], lk.to_socket.identifier] for lk in tree.links)
-    return {"nodes": out, "links": links}
-
-
-def _plain(v):
-    if isinstance(v, float):
-        return round(v, 7)
-    if isinstance(v, (bool, int, str)) or v is None:
-        return v
-    if isinstance(v, set):
-        return sorted(v)
-    try:
-        return [_plain(x) for x in v]
-    except TypeError:
-        return str(v)
-
-
-def rna_fingerprint(struct):
-    """Writable plain (bool/int/float/string/enum) RNA properties of ``struct`` as a dict."""
-    out = {}
-    for p in struct.bl_rna.properties:
-        if p.is_readonly or p.type not in ("BOOLEAN", "INT", "FLOAT", "STRING", "ENUM") or p.identifier == "name":
-            continue
-        out[p.identifier] = _plain(getattr(struct, p.identifier))
-    return out
-
-
-def scene_fingerprint(scene):
-    """The render-relevant state of the stage as built and configured *now*: every Cycles
-    setting, colour management, film, world nodes, lights, camera and visible objects.
-
-    So a change to ``render.configure_cycles`` or to the stage builder invalidates
-    cached truths even if nobody bumps STAGE_VERSION.
-    """
-    # matrix_world is only current after a depsgraph update (a render does one): without
-    # this, the first key of a run (before any render) would differ from the same key later.
-    for layer in scene.view_layers:
-        layer.update()
-    objs = {}
-    for o in scene.objects:
-        if o.hide_render:
-            continue
-        entry = {"type": o.type, "matrix": _plain([list(r) for r in o.matrix_world])}
-        if o.type == "LIGHT":
-            entry["light"] = rna_fingerprint(o.data)
-        elif o.type == "CAMERA":
-            entry["camera"] = rna_fingerprint(o.data)
-        elif o.type == "MESH":
-            entry["mesh"] = [len(o.data.vertices), len(o.data.polygons)]
-        objs[o.name] = entry
-    r = scene.render
-    return {
-        "cycles": rna_fingerprint(scene.cycles),
-        "view": rna_fingerprint(scene.view_settings),
-        "display": scene.display_settings.display_device,
-        "film": {"transparent": r.film_transparent, "x": r.resolution_x, "y": r.resolution_y,
-                 "percentage": r.resolution_percentage},
-        "world": tree_fingerprint(scene.world.node_tree) if scene.world else None,
-        "objects": objs,
-    }
-
-
-def truth_description(stage, case, settings, seed):
-    """Everything that changes a truth render's pixels (the cache key's input).
-
-    Call with the truth set up and Cycles configured for this render.
-    """
-    mats = [o.material_slots[0].material for o in [stage.base, *stage.shells] if not o.hide_render]
-    return {
-        "truth_version": cmp.TRUTH_VERSION,
-        "blender": bpy.app.version_string,
-        "stage": STAGE,
-        "scene": cmp.truth_key(scene_fingerprint(stage.scene)),
-        "truth": case.truth().describe(),
-        # Hashed: the fingerprint holds whole OSL sources; the key only needs their identity.
-        "materials": cmp.truth_key([tree_fingerprint(m.node_tree) for m in mats if m is not None]),
-        "resolution": settings.resolution,
-        "samples": settings.truth_samples,
-        "seed": seed,
-        "bounces": settings.truth_bounces,
-    }
-
-
-class TruthCache:
-    """Truth EXRs on disk, ``<key>.exr`` + ``<key>.json`` (description, seconds).
-
-    Looked up in ``write_dir`` first, then in each of ``read_dirs`` (e.g. the
-    committed ``blend_files/truth_cache``); new renders go to ``write_dir``.
-    """
-
-    def __init__(self, write_dir, read_dirs=()):
-        self.write_dir = write_dir
-        self.read_dirs = [d for d in read_dirs if d and os.path.isdir(d)]
-
-    def lookup(self, key):
-        for d in ([self.write_dir] if self.write_dir else []) + self.read_dirs:
-            exr, meta = os.path.join(d, key + ".exr"), os.path.join(d, key + ".json")
-            if os.path.isfile(exr) and os.path.isfile(meta):
-                with open(meta, encoding="utf-8") as fh:
-                    return exr, json.load(fh)
-        return None
-
-    def store(self, key, exr_path, meta):
-        if not self.write_dir:
-            return exr_path
-        os.makedirs(self.write_dir, exist_ok=True)
-        dst = os.path.join(self.write_dir, key + ".exr")
-        shutil.copyfile(exr_path, dst)
-        tmp = os.path.join(self.write_dir, key + ".json.tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(meta, fh, indent=1, default=list)
-        os.replace(tmp, os.path.join(self.write_dir, key + ".json"))  # the .json marks the entry complete
-        return dst
-
-
-    def prune(self, keep):
-        """Delete entries of ``write_dir`` whose key is not in ``keep``; return the removed keys."""
-        removed = []
-        if not self.write_dir or not os.path.isdir(self.write_dir):
-            return removed
-        for name in sorted(os.listdir(self.write_dir)):
-            key, ext = os.path.splitext(name)
-            if ext in (".exr", ".json") and key not in keep:
-                os.remove(os.path.join(self.write_dir, name))
-                if ext == ".json":
-                    removed.append(key)
-        return removed
-
-
-# -- rendering -----------------------------------------------------------------------
-
-
-def configure(stage, samples, seed, bounces, resolution):
-    render.configure(stage.scene, samples=samples, resolution=(resolution, resolution), seed=seed,
-                            bounces=bounces)
-
-
-def render_to(stage, path, samples, seed, bounces, resolution):
-    configure(stage, samples, seed, bounces, resolution)
+def render_to(stage, path, samples, seed, bounces, resolution, backend=cmp.TRUTH_BACKEND):
+    configure(stage, samples, seed, bounces, resolution, backend)
     px, seconds = render.render_exr(stage.scene, path)
     bad = ~np.isfinite(px[..., :3])
     if bad.any():
         raise ComparisonError(f"{path}: render has {int(bad.any(axis=2).sum())} NaN/Inf pixel(s)")
+    if backend != cmp.TRUTH_BACKEND and not np.any(px[..., :3] > 1e-4):
+        raise ComparisonError(f"{path}: {cmp.BACKEND_LABELS[backend]} rendered a black image")
     return px, seconds
 
 
-def truth_keys(stage, case, settings):
-    """Set up the case's truth and return [(seed, cache key, description)] per truth seed."""
-    setup_truth(stage, case)
-    out = []
-    for seed in settings.truth_seeds:
-        configure(stage, settings.truth_samples, seed, settings.truth_bounces, settings.resolution)
-        desc = truth_description(stage, case, settings, seed)
-        out.append((seed, cmp.truth_key(desc), desc))
-    return out
+def truth_key_for(stage, case, settings, seed, samples):
+    """(key, description) of the case's truth at ``seed`` and ``samples``; the truth must be set up."""
+    configure(stage, samples, seed, settings.truth_bounces, settings.resolution)
+    desc = truth_description(stage, case, settings, seed, samples)
+    return cmp.truth_key(desc), desc
 
 
-def render_truth(stage, case, settings, cache, log, done=None):
-    """The two truth seeds (from the cache or rendered): ([px_a, px_b], [meta_a, meta_b]).
-
-    ``done(i, meta)`` is called after each seed (progress reporting).
-    """
-    images, metas = [], []
-    for i, (seed, key, desc) in enumerate(truth_keys(stage, case, settings)):
-        configure(stage, settings.truth_samples, seed, settings.truth_bounces, settings.resolution)
-        hit = cache.lookup(key)
-        if hit is not None:
-            exr, meta = hit
-            images.append(render.read_exr(exr))
-            metas.append(dict(meta, cached=True, cache_file=exr))
-            if done:
-                done(i, metas[-1])
-            continue
-        tmp = os.path.join(_tmpdir(), f"truth_{key}.exr")
-        px, seconds = render_to(stage, tmp, settings.truth_samples, seed, settings.truth_bounces, settings.resolution)
-        meta = {"key": key, "seconds": seconds, "samples": settings.truth_samples, "seed": seed,
-                "created": time.strftime("%Y-%m-%d %H:%M:%S"), "description": desc}
-        path = cache.store(key, tmp, meta)
-        images.append(px)
-        metas.append(dict(meta, cached=False, cache_file=path))
-        if done:
-            done(i, metas[-1])
-    return images, metas
+def _task_images(task, settings):
+    """[(seed, samples)] a truth task renders."""
+    seed = cmp.TRADE_SEED if task.seed == "trade" else task.seed
+    return [(seed, n) for n in task.samples(settings)]
 
 
-def write_exr(pixels, path):
-    """Write float RGBA pixels (top row first) as a 32-bit float EXR (ZIP)."""
-    h, w = pixels.shape[:2]
-    rgba = np.ones((h, w, 4), dtype=np.float32)
-    rgba[..., : min(4, pixels.shape[2])] = pixels[..., :4]
-    img = bpy.data.images.new(".lama_exr_tmp", w, h, alpha=True, float_buffer=True)
+def task_keys(stage, task, settings):
+    """[(seed, samples, key, description)] of a truth task (sets the case's truth up)."""
+    setup_truth(stage, task.case)
     try:
-        img.pixels.foreach_set(rgba[::-1].ravel())
-        scene = bpy.data.scenes[0]
-        settings = scene.render.image_settings
-        settings.file_format = "OPEN_EXR"
-        settings.color_depth = "32"
-        settings.exr_codec = "ZIP"
-        img.save_render(path, scene=scene)
+        return [(seed, n, *truth_key_for(stage, task.case, settings, seed, n))
+                for seed, n in _task_images(task, settings)]
     finally:
-        bpy.data.images.remove(img)
+        clear_materials(stage)
 
 
-# -- one run ---------------------------------------------------------------------------
+def run_truth_task(stage, task, settings, cache, log, done=None):
+    """Render (or find in ``cache``) the images of one truth task; return its part document.
 
-
-class RunResult:
-    def __init__(self):
-        self.records = []
-        self.failures = []
-        self.sheets = {}
-        self.seconds = 0.0
-
-    @property
-    def ok(self):
-        return not self.failures
-
-
-def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_blend=None):
-    """Render the comparison set into ``out_dir``; return a :class:`RunResult`.
-
-    Writes, per set, ``<set>/<case>/<MODE>.exr|.png`` and ``<MODE>_diff.png``,
-    ``<set>/<set>_sheet.png`` and ``<set>/<set>_diff_sheet.png``; and
-    ``metrics.json`` and ``report.md`` in ``out_dir``. A failed render is
-    logged and recorded in ``failures`` and the run goes on.
+    ``done(seconds, cached, label)`` is called after each image (progress).
     """
-    settings.validate()
+    part = {"format": plan.PART_FORMAT, "step": "truth", "task": task.name, "settings": settings.to_dict(),
+            "blender": bpy.app.version_string, "keys": [], "rendered": [], "failures": [], "seconds": 0.0}
+    label = f"{task.case.key} {cmp.GROUND_TRUTH} {task.name.rsplit('.', 1)[1]}"
+    try:
+        setup_truth(stage, task.case)
+        warm = task.seed != "trade"  # the curve's renders are timed: a first, untimed render warms up
+        for seed, n in _task_images(task, settings):
+            key, desc = truth_key_for(stage, task.case, settings, seed, n)
+            part["keys"].append(key)
+            if cache.lookup(key) is not None:
+                if done:
+                    done(0.0, True, f"{label} {n} spp (cached)")
+                continue
+            tmp = os.path.join(scratch_dir(), f"truth_{key}.exr")
+            if not warm:
+                render_to(stage, tmp, 1, seed, settings.truth_bounces, settings.resolution)
+                warm = True
+            _, seconds = render_to(stage, tmp, n, seed, settings.truth_bounces, settings.resolution)
+            meta = {"key": key, "seconds": seconds, "samples": n, "seed": seed,
+                    "created": time.strftime("%Y-%m-%d %H:%M:%S"), "blender": bpy.app.version_string,
+                    "description": desc}
+            cache.store(key, tmp, meta)
+            os.remove(tmp)
+            part["rendered"].append(key)
+            part["seconds"] += seconds
+            if done:
+                done(seconds, False, f"{label} {n} spp")
+    except Exception as e:  # noqa: BLE001 - a failed task is reported; the others go on
+        part["failures"].append(_failure(task.case, cmp.GROUND_TRUTH, e, log, task=task.name))
+    finally:
+        clear_materials(stage)
+    return part
+
+
+# -- the mode step: one case ----------------------------------------------------------------
+
+
+def _cached_truth(stage, case, settings, cache, seed, samples):
+    key, _ = truth_key_for(stage, case, settings, seed, samples)
+    hit = cache.lookup(key)
+    if hit is None:
+        raise ComparisonError(f"no cached ground truth for seed {seed} at {samples} spp (key {key}): run the "
+                              "truth step first, with the same settings and --cache-dir")
+    return key, hit[0], hit[1]
+
+
+def per_sample(seconds, seconds_1, samples):
+    """(seconds per sample, is_bound): (t(N) - t(1)) / (N - 1); where that is not positive -- a render
+    too small to time apart from its fixed cost -- the whole render's t(N) / N, an upper bound."""
+    sps = max(0.0, seconds - seconds_1) / max(1, samples - 1)
+    if sps > 0.0:
+        return sps, False
+    return seconds / max(1, samples), True
+
+
+def _truth_rate(trade):
+    """Seconds per sample of the truth from its curve's renders: (t_max - t_min) / (n_max - n_min)."""
+    if len(trade) < 2:
+        return None
+    (n0, t0), (n1, t1) = trade[0], trade[-1]
+    return max(0.0, t1 - t0) / (n1 - n0) if n1 > n0 else None
+
+
+def _truth(stage, case, settings, cache, cdir, with_flip):
+    """The case's truth from the cache: (truth image, floor, mask, GT record, error of its curve or None)."""
+    n_shells = len(case.truth().shells)
+    mask = stage.mask(n_shells, settings.resolution)
+    sheets.write_png(np.repeat(mask[..., None] * np.uint8(255), 3, axis=2), os.path.join(cdir, "mask.png"))
+    setup_truth(stage, case)
+    trade_error = None
+    try:
+        found = [_cached_truth(stage, case, settings, cache, seed, settings.truth_samples)
+                 for seed in settings.truth_seeds]
+        try:
+            trade_found = [(n, *_cached_truth(stage, case, settings, cache, cmp.TRADE_SEED, n))
+                           for n in sorted(settings.truth_trade_samples)]
+        except ComparisonError as e:  # the truth is complete without its curve: the modes still compare
+            trade_found, trade_error = [], e
+    finally:
+        clear_materials(stage)
+    seeds = [images.read(exr) for _, exr, _ in found]
+    truth = metrics.average(*seeds)
+    floor = metrics.noise_floor(seeds[0], seeds[1], mask, with_flip=with_flip)
+    images.write_exr(truth.astype(np.float32), os.path.join(cdir, cmp.GROUND_TRUTH + ".exr"))
+    for i, (_, exr, _) in enumerate(found):
+        shutil.copyfile(exr, os.path.join(cdir, f"{cmp.GROUND_TRUTH}_seed{i}.exr"))
+    sheets.write_png(sheets.to_display(truth), os.path.join(cdir, cmp.GROUND_TRUTH + ".png"))
+    metas = [m for _, _, m in found]
+    sps = _truth_rate([(n, m.get("seconds", 0.0)) for n, _, _, m in trade_found])
+    bound = not sps
+    if bound:  # no curve, or too small to time: the seeds' whole time per sample, an upper bound
+        sps = _mean([m.get("seconds", 0.0) / max(1, m.get("samples", 1)) for m in metas])
+    trade = []
+    for n, _, exr, _ in trade_found:
+        img = images.read(exr)
+        trade.append({"samples": n, "error": metrics.downsampled_rmse(img, truth, mask=mask),
+                      "seconds": n * sps if sps is not None else None})
+    rec = _record(case, cmp.GROUND_TRUTH, settings, cmp.TRUTH_BACKEND)
+    rec.update(seconds=sum(m.get("seconds", 0.0) for m in metas), samples=settings.truth_samples * len(seeds),
+               samples_per_seed=settings.truth_samples, seeds=list(settings.truth_seeds),
+               bounces=settings.truth_bounces, cached=True, cache_keys=[k for k, _, _ in found],
+               trade_cache_keys=[k for _, k, _, _ in trade_found], truth_seconds_per_sample=sps,
+               seconds_per_sample_bound=bound,
+               region_mean_rgb=[float(v) for v in metrics.region_mean(truth, mask)],
+               mask_pixels=int(mask.sum()), **floor)
+    if trade:
+        rec["trade"] = trade
+    return truth, floor, mask, rec, trade_error
+
+
+def run_case(stage, case, settings, cache, out_dir, log, done=None, with_flip=True):
+    """The mode step of one case: every mode and the peer on every backend against the cached truth.
+
+    Writes the case's images and returns its part document. ``done(seconds, kind, label)`` is
+    called after each mode x backend (progress).
+    """
     t0 = time.perf_counter()
-    os.makedirs(out_dir, exist_ok=True)
-    stage = build_stage()
-    if stage_blend:
-        save_stage(stage, stage_blend)
-    cache = TruthCache(cache_dir, read_cache_dirs)
-    case_list = cmp.all_cases(settings.sets, settings.per_set)
-    px = settings.resolution ** 2
-    jobs = []
-    for case in case_list:
-        # Cached truths cost nothing: look their keys up first (cheap: materials only, no render),
-        # so the remaining-time estimate is right from the start.
-        try:
-            cached = [cache.lookup(key) is not None for _, key, _ in truth_keys(stage, case, settings)]
-        except Exception:  # noqa: BLE001 - only the estimate depends on it; the real pass reports the error
-            cached = [False] * len(settings.truth_seeds)
-        finally:
-            clear_materials(stage)
-        jobs += [("truth", 0 if hit else settings.truth_samples * px) for hit in cached]
-        jobs += [("mode", settings.samples * px)] * len(settings.modes)
-    progress = cmp.Progress(jobs, log)
-    result = RunResult()
-    job = 0
-    for case in case_list:
-        cdir = os.path.join(out_dir, case.set, case.name)
-        os.makedirs(cdir, exist_ok=True)
-        n_shells = len(case.truth().shells)
-        log(f"{case.set}/{case.name}")
-        # Ground truth: two seeds -> average (compared against) and noise floor.
-        truth, floor, mask = None, {}, None
-        finished = []
-
-        def seed_done(i, meta, case=case, first=job, finished=finished):
-            finished.append(i)
-            progress.finish(first + i, 0.0 if meta["cached"] else meta["seconds"],
-                            f"{case.set}/{case.name} {cmp.GROUND_TRUTH} seed {settings.truth_seeds[i]}"
-                            + (" (cached)" if meta["cached"] else ""), counted=not meta["cached"])
-
-        try:
-            mask = stage.mask(n_shells, settings.resolution)
-            sheets.write_png(np.repeat(mask[..., None] * np.uint8(255), 3, axis=2), os.path.join(cdir, "mask.png"))
-            seeds, metas = render_truth(stage, case, settings, cache, log, seed_done)
-            truth = metrics.average(*seeds)
-            floor = metrics.noise_floor(seeds[0], seeds[1], mask)
-            write_exr(truth.astype(np.float32), os.path.join(cdir, cmp.GROUND_TRUTH + ".exr"))
-            for i in range(len(seeds)):
-                shutil.copyfile(metas[i]["cache_file"], os.path.join(cdir, f"{cmp.GROUND_TRUTH}_seed{i}.exr"))
-            sheets.write_png(sheets.to_display(truth), os.path.join(cdir, cmp.GROUND_TRUTH + ".png"))
-            rec = _record(case, cmp.GROUND_TRUTH, settings)
-            rec.update(seconds=sum(m["seconds"] for m in metas), samples=settings.truth_samples * len(seeds),
-                       samples_per_seed=settings.truth_samples, seeds=list(settings.truth_seeds),
-                       bounces=settings.truth_bounces, cached=all(m["cached"] for m in metas),
-                       cache_keys=[m["key"] for m in metas],
-                       region_mean_rgb=[float(v) for v in metrics.region_mean(truth, mask)],
-                       mask_pixels=int(mask.sum()), **floor)
-            result.records.append(rec)
-        except Exception as e:  # noqa: BLE001 - a failed case is reported and the run continues
-            _fail(result, case, cmp.GROUND_TRUTH, e, log)
-            for i in range(len(settings.truth_seeds)):
-                if i not in finished:
-                    progress.finish(job + i, 0.0, f"{case.set}/{case.name} {cmp.GROUND_TRUTH} FAILED", counted=False)
-        job += len(settings.truth_seeds)
-        # The modes and the peer, each compared with the truth.
-        for mode in settings.modes:
-            seconds = 0.0
+    cdir = os.path.join(out_dir, case.set, case.name)
+    os.makedirs(cdir, exist_ok=True)
+    records, failures = [], []
+    truth = mask = None
+    floor = {}
+    log(case.key)
+    try:
+        truth, floor, mask, rec, trade_error = _truth(stage, case, settings, cache, cdir, with_flip)
+        records.append(rec)
+        if trade_error is not None:
             try:
-                if mode == cmp.PEER:
-                    setup_peer(stage, case)
-                else:
-                    setup_mode(stage, case, mode)
-                path = os.path.join(cdir, mode + ".exr")
-                img, seconds = render_to(stage, path, settings.samples, 0, settings.bounces, settings.resolution)
+                raise trade_error
+            except ComparisonError as e:
+                failures.append(_failure(case, cmp.GROUND_TRUTH, e, log))
+    except Exception as e:  # noqa: BLE001 - reported; the modes still render (and fail to compare)
+        failures.append(_failure(case, cmp.GROUND_TRUTH, e, log))
+    for mode in settings.modes:
+        try:
+            (setup_peer(stage, case) if mode == cmp.PEER else setup_mode(stage, case, mode))
+        except Exception as e:  # noqa: BLE001
+            for backend in settings.backends:
+                failures.append(_failure(case, mode, e, log, backend=backend))
+                if done:
+                    done(0.0, backend, f"{case.key} {mode} {backend} FAILED")
+            clear_materials(stage)
+            continue
+        for backend in settings.backends:
+            seconds = 0.0
+            samples, counts = settings.samples_for(backend), settings.trade_counts(backend)
+            try:
+                stem = os.path.join(cdir, f"{mode}.{backend}")
+                scratch = os.path.join(scratch_dir(), "trade.exr")
+                # Fewer samples first: they are the trade curve's points and they warm the backend up
+                # (EEVEE compiles the material's shaders in its first render, OSL JIT-compiles), so the
+                # main render and the 1-sample render after it are timed warm.
+                small = {}
+                for n in [c for c in counts if c != samples] or [1]:
+                    small[n], _ = render_to(stage, scratch, n, 0, settings.bounces, settings.resolution, backend)
+                img, seconds = render_to(stage, stem + ".exr", samples, 0, settings.bounces,
+                                         settings.resolution, backend)
                 # A 1-sample render of the same material measures the fixed cost of a render call
-                # (sync, OSL compile and JIT: 1-2 s here), so the per-sample cost of the modes can be
+                # (sync, shader compile and JIT: 1-2 s here), so the per-sample cost of the modes can be
                 # compared apart from it.
-                _, seconds_1 = render_to(stage, os.path.join(_tmpdir(), "one_sample.exr"), 1, 0, settings.bounces,
-                                         settings.resolution)
-                sheets.write_png(sheets.to_display(img), os.path.join(cdir, mode + ".png"))
-                rec = _record(case, mode, settings)
-                rec.update(seconds=seconds, samples=settings.samples, bounces=settings.bounces,
-                           seconds_overhead=seconds_1,
-                           seconds_per_sample=max(0.0, seconds - seconds_1) / max(1, settings.samples - 1))
+                _, seconds_1 = render_to(stage, os.path.join(scratch_dir(), "one_sample.exr"), 1, 0,
+                                         settings.bounces, settings.resolution, backend)
+                sheets.write_png(sheets.to_display(img), stem + ".png")
+                rec = _record(case, mode, settings, backend)
+                sps, bound = per_sample(seconds, seconds_1, samples)
+                rec.update(seconds=seconds, samples=samples, bounces=settings.bounces,
+                           seconds_overhead=seconds_1, seconds_per_sample=sps)
+                if bound:
+                    rec["seconds_per_sample_bound"] = True
                 if truth is None:
-                    raise ComparisonError("no ground truth to compare with (its render failed, see above)")
+                    raise ComparisonError("no ground truth to compare with (see its failure)")
                 if np.array_equal(img[..., :3], truth[..., :3].astype(np.float32)):
                     raise ComparisonError("render is identical to the ground truth: the comparison would be void")
-                rec.update(metrics.compare(img, truth, mask))
+                rec.update(metrics.compare(img, truth, mask, with_flip=with_flip))
                 rec.update(floor)
-                sheets.write_png(sheets.difference_image(img, truth), os.path.join(cdir, mode + "_diff.png"))
-                result.records.append(rec)
-            except Exception as e:  # noqa: BLE001 - a failed case is reported and the run continues
-                _fail(result, case, mode, e, log)
-            finally:
-                clear_materials(stage)
-            progress.finish(job, seconds, f"{case.set}/{case.name} {mode}")
-            job += 1
-    # Sheets per set.
-    for set_name in settings.sets:
-        try:
-            result.sheets[set_name] = write_set_sheets(out_dir, set_name, case_list, settings, result.records)
-        except Exception as e:  # noqa: BLE001 - a sheet failure must not lose metrics.json
-            result.failures.append({"set": set_name, "case": "*", "mode": "SHEET", "error": f"{type(e).__name__}: {e}"})
-            log(f"FAILED contact sheet of {set_name}: {e}")
-    result.seconds = time.perf_counter() - t0
-    write_metrics(out_dir, result, settings)
-    with open(os.path.join(out_dir, "report.md"), "w", encoding="utf-8") as fh:
-        fh.write(cmp.report_markdown(result.records, result.failures, settings.to_dict(),
-                                     {k: os.path.relpath(v, out_dir) for k, v in result.sheets.items()},
-                                     result.seconds, bpy.app.version_string))
-    _remove_tmpdir()
-    return result
+                if counts:
+                    small[samples] = img
+                    rec["trade"] = [{"samples": n, "error": metrics.downsampled_rmse(small[n], truth, mask=mask),
+                                     "seconds": n * sps} for n in counts]
+                sheets.write_png(sheets.difference_image(img, truth), stem + ".diff.png")
+                records.append(rec)
+            except Exception as e:  # noqa: BLE001 - a failed render is reported and the run continues
+                failures.append(_failure(case, mode, e, log, backend=backend))
+            if done:
+                done(seconds, backend, f"{case.key} {mode} {cmp.BACKEND_LABELS[backend]}")
+        clear_materials(stage)
+    return {"format": plan.PART_FORMAT, "step": "modes", "case": case.key, "settings": settings.to_dict(),
+            "blender": bpy.app.version_string, "records": records, "failures": failures,
+            "seconds": time.perf_counter() - t0}
 
 
-def _remove_tmpdir():
-    """Drop this run's scratch renders (masks, 1-sample timings, truths before they are cached)."""
-    global _TMP
-    if _TMP is not None:
-        shutil.rmtree(_TMP, ignore_errors=True)
-        _TMP = None
-
-
-def _record(case, mode, settings):
-    return {"set": case.set, "case": case.name, "mode": mode, "label": case.label, "parameter": case.parameter,
-            "resolution": settings.resolution, "ok": True,
+def _record(case, mode, settings, backend):
+    return {"set": case.set, "case": case.name, "mode": mode, "backend": backend, "label": case.label,
+            "parameter": case.parameter, "resolution": settings.resolution, "ok": True,
             "resolved_mode": _resolved(case.spec(mode)) if mode in specs.MODES else None}
 
 
@@ -770,34 +301,52 @@ def _resolved(spec):
     return out
 
 
-def _fail(result, case, mode, exc, log):
+def _failure(case, mode, exc, log, backend=None, task=None):
     msg = f"{type(exc).__name__}: {exc}"
-    result.failures.append({"set": case.set, "case": case.name, "mode": mode, "error": msg,
-                            "traceback": traceback.format_exc(limit=6)})
-    log(f"FAILED {case.set}/{case.name} {mode}: {msg}")
+    f = {"set": case.set, "case": case.name, "mode": mode, "error": msg, "traceback": traceback.format_exc(limit=6)}
+    if backend:
+        f["backend"] = backend
+    if task:
+        f["task"] = task
+    log(f"FAILED {case.key} {mode}{' ' + backend if backend else ''}: {msg}")
+    return f
 
 
-def write_metrics(out_dir, result, settings):
-    doc = {
-        "format": "lama-comparison-metrics",
-        "version": 1,
-        "blender": bpy.app.version_string,
-        "truth_version": cmp.TRUTH_VERSION,
-        "stage": STAGE,
-        "settings": settings.to_dict(),
-        "seconds": result.seconds,
-        "records": result.records,
-        "failures": result.failures,
-        "summary": cmp.summarize(result.records),
-    }
-    path = os.path.join(out_dir, "metrics.json")
-    with open(path, "w", encoding="utf-8") as fh:
-        json.dump(_finite(doc), fh, indent=1, default=list, allow_nan=False)
+def _mean(vs):
+    vs = [v for v in vs if isinstance(v, (int, float)) and math.isfinite(v)]
+    return sum(vs) / len(vs) if vs else None
+
+
+# -- parts -------------------------------------------------------------------------------------
+
+
+def write_json(doc, path):
+    """Write ``doc`` as JSON atomically (a unique temporary name, then a rename); NaN/Inf as null."""
+    import uuid
+
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    tmp = f"{path}.{uuid.uuid4().hex[:8]}.part"
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(_finite(doc), fh, indent=1, default=list, allow_nan=False)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
     return path
 
 
+def read_json(path):
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) and doc.get("format") == plan.PART_FORMAT else None
+
+
 def _finite(obj):
-    """``obj`` with NaN/Inf floats as None: JSON has no NaN, and other tools read this file."""
+    """``obj`` with NaN/Inf floats as None: JSON has no NaN, and other tools read these files."""
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
@@ -807,48 +356,238 @@ def _finite(obj):
     return obj
 
 
+# -- merge -------------------------------------------------------------------------------------
+
+
+class RunResult:
+    def __init__(self):
+        self.records = []
+        self.failures = []
+        self.sheets = {}
+        self.plot = None
+        self.seconds = 0.0
+        self.truth_keys = []
+        self.tasks = 0
+
+    @property
+    def ok(self):
+        return not self.failures
+
+
+def merge(out_dir, settings, cases, log=print, seconds=None, stage_blend=None):
+    """The merge step: metrics.json, sheets, report.md and the trade plot from the parts in ``out_dir``."""
+    t0 = time.perf_counter()
+    result = RunResult()
+    case_parts = {c.key: read_json(plan.case_part_path(out_dir, c)) for c in cases}
+    truth_parts = [p for p in (read_json(plan.truth_part_path(out_dir, t)) for t in plan.truth_tasks(settings, cases))
+                   if p is not None]
+    result.records, result.failures = plan.merge_parts(settings, cases, case_parts, truth_parts)
+    parts = [p for p in case_parts.values() if p] + truth_parts
+    if stage_blend:
+        save_stage(build_stage(), stage_blend)
+    notes = []
+    blenders = sorted({p.get("blender") for p in parts if p.get("blender")})
+    if len(blenders) > 1:
+        notes.append(f"the parts were rendered by different Blender versions ({', '.join(blenders)})")
+    compared = [r for r in result.records if r.get("mode") in cmp.ALL_MODES and r.get("rmse") is not None]
+    if compared and any(r.get("flip") is None for r in compared):
+        notes.append(FLIP_MISSING if all(r.get("flip") is None for r in compared) else
+                     "some parts were made where flip-evaluator is missing: their FLIP is blank")
+    for set_name in settings.sets:
+        try:
+            path = write_set_sheets(out_dir, set_name, cases, settings, result.records)
+            if path:
+                result.sheets[set_name] = path
+        except Exception as e:  # noqa: BLE001 - a sheet failure must not lose metrics.json
+            result.failures.append({"set": set_name, "case": "*", "mode": "SHEET", "error": f"{type(e).__name__}: {e}"})
+            log(f"FAILED contact sheet of {set_name}: {e}")
+    if settings.trade_samples or settings.truth_trade_samples:
+        try:
+            result.plot = tradeplot.write_plot(result.records, os.path.join(out_dir, "trade.png"))
+        except ImportError as e:
+            notes.append(f"matplotlib is not installed here ({e}): no trade plot (`pip install matplotlib`)")
+        except Exception as e:  # noqa: BLE001
+            result.failures.append({"set": "*", "case": "*", "mode": "PLOT", "error": f"{type(e).__name__}: {e}"})
+            log(f"FAILED trade plot: {e}")
+    task_seconds = sum(p.get("seconds") or 0.0 for p in parts)
+    result.seconds = seconds if seconds is not None else task_seconds + (time.perf_counter() - t0)
+    farm = plan.farm_estimate(result.records, settings.to_dict())
+    doc = {
+        "format": "lama-comparison-metrics",
+        "version": 2,
+        "blender": bpy.app.version_string,
+        "blenders": blenders,
+        "truth_version": cmp.TRUTH_VERSION,
+        "stage": STAGE,
+        "settings": settings.to_dict(),
+        "seconds": result.seconds,
+        "task_seconds": task_seconds,
+        "notes": notes,
+        "records": result.records,
+        "failures": result.failures,
+        "summary": report.summarize(result.records),
+        "backends": report.backend_comparison(result.records),
+        "trade": {("/".join(k) if isinstance(k, tuple) else k): v
+                  for k, v in tradeplot.analyse(tradeplot.curves(result.records)).items()},
+        "farm_estimate": farm,
+    }
+    write_json(doc, os.path.join(out_dir, "metrics.json"))
+    rel = {k: os.path.relpath(v, out_dir) for k, v in result.sheets.items()}
+    text = report.report_markdown(result.records, result.failures, settings.to_dict(), rel, result.seconds,
+                                  bpy.app.version_string, notes=notes,
+                                  plot=os.path.relpath(result.plot, out_dir) if result.plot else None, farm=farm,
+                                  measured_on=f"Blender {bpy.app.version_string}, {os.cpu_count()} cores")
+    tmp = os.path.join(out_dir, f".report.{os.getpid()}.md")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    os.replace(tmp, os.path.join(out_dir, "report.md"))
+    return result
+
+
+def sheet_rows(settings):
+    """(mode, backend) rows of a contact sheet, top to bottom: the modes per backend, the truth, the peer."""
+    rows = []
+    for mode in cmp.SHEET_ROWS:
+        if mode == cmp.GROUND_TRUTH:
+            rows.append((mode, cmp.TRUTH_BACKEND))
+        elif mode in settings.modes:
+            rows += [(mode, b) for b in settings.backends]
+    return rows
+
+
+def _row_label(mode, backend, settings):
+    if mode == cmp.GROUND_TRUTH or len(settings.backends) == 1:
+        return cmp.MODE_LABELS[mode]
+    return f"{cmp.MODE_LABELS[mode]}\n{cmp.BACKEND_LABELS[backend].upper()}"
+
+
 def write_set_sheets(out_dir, set_name, case_list, settings, records):
-    """Contact sheet (rows = modes + truth + peer, columns = cases) and difference sheet of one set."""
+    """Contact sheet (rows = modes x backends + truth + peer, columns = cases) and difference sheet of one set."""
     cs = [c for c in case_list if c.set == set_name]
     if not cs:
         return None
-    recs = {(r["case"], r["mode"]): r for r in records if r["set"] == set_name}
-    rows = [m for m in cmp.SHEET_ROWS if m == cmp.GROUND_TRUTH or m in settings.modes]
+    recs = {(r["case"], r["mode"], r.get("backend", cmp.TRUTH_BACKEND)): r for r in records if r["set"] == set_name}
+    rows = sheet_rows(settings)
+
+    def png(c, mode, backend, suffix=""):
+        name = cmp.GROUND_TRUTH + ".png" if mode == cmp.GROUND_TRUTH else f"{mode}.{backend}{suffix}.png"
+        path = os.path.join(out_dir, set_name, c.name, name)
+        return sheets.read_png(path) if os.path.isfile(path) else None
+
+    res = settings.resolution
+    zoom = max(1, SHEET_TILE // res)
     tiles, captions = [], []
-    for mode in rows:
+    for mode, backend in rows:
         trow, crow = [], []
         for c in cs:
-            png = os.path.join(out_dir, set_name, c.name, mode + ".png")
-            trow.append(sheets.read_png(png) if os.path.isfile(png) else None)
-            r = recs.get((c.name, mode), {})
+            t = png(c, mode, backend)
+            trow.append(None if t is None else sheets.upscale(t, zoom))
+            r = recs.get((c.name, mode, backend), {})
             if mode == cmp.GROUND_TRUTH and r:
-                crow.append(f"FLOOR {r.get('noise_floor_rmse_down4', 0):.3f}")
+                crow.append(f"floor {r.get('noise_floor_rmse_down4') or 0:.3f}")
             elif r.get("rmse_down4") is not None:
-                crow.append(f"E {r['rmse_down4']:.3f} {r['seconds']:.1f}S")
+                crow.append(f"E {r['rmse_down4']:.3f}  {r['seconds']:.1f} s")
             else:
                 crow.append("")
         tiles.append(trow)
         captions.append(crow)
-    res = settings.resolution
-    zoom = max(1, SHEET_TILE // res)
-    tiles = [[None if t is None else sheets.upscale(t, zoom) for t in row] for row in tiles]
-    title = f"{set_name.upper()}: E = RMSE OF 4X4 BLOCKS VS GROUND TRUTH, SECONDS PER RENDER"
-    sheet = sheets.contact_sheet(title, [cmp.MODE_LABELS[m] for m in rows], [c.label for c in cs], tiles, captions,
+    labels = [_row_label(m, b, settings) for m, b in rows]
+    title = [f"{set_name.upper()}", "E = RMSE of 4x4 blocks vs ground truth, seconds per render"]
+    sheet = sheets.contact_sheet(title, labels, [c.label for c in cs], tiles, captions,
                                  tile_size=(res * zoom, res * zoom))
     path = os.path.join(out_dir, set_name, f"{set_name}_sheet.png")
     sheets.write_png(sheet, path)
-    # Difference sheet: each render minus the truth.
-    drows = [m for m in rows if m != cmp.GROUND_TRUTH]
-    dtiles = []
-    for mode in drows:
-        drow = []
-        for c in cs:
-            png = os.path.join(out_dir, set_name, c.name, mode + "_diff.png")
-            drow.append(sheets.upscale(sheets.read_png(png), zoom) if os.path.isfile(png) else None)
-        dtiles.append(drow)
-    dsheet = sheets.contact_sheet(f"{set_name.upper()}: LUMINANCE MINUS TRUTH ({sheets.DIFF_BLUR}X{sheets.DIFF_BLUR} "
-                                  f"BOX), RED BRIGHTER, BLUE DARKER, FULL AT {sheets.DIFF_RANGE:g}",
-                                  [cmp.MODE_LABELS[m] for m in drows], [c.label for c in cs], dtiles,
-                                  tile_size=(res * zoom, res * zoom))
-    sheets.write_png(dsheet, os.path.join(out_dir, set_name, f"{set_name}_diff_sheet.png"))
+    drows = [(m, b) for m, b in rows if m != cmp.GROUND_TRUTH]
+    if drows:
+        dtiles = [[None if (t := png(c, m, b, ".diff")) is None else sheets.upscale(t, zoom) for c in cs]
+                  for m, b in drows]
+        dtitle = [f"{set_name.upper()}", f"luminance minus truth ({sheets.DIFF_BLUR}x{sheets.DIFF_BLUR} box): "
+                  f"red brighter, blue darker, full at {sheets.DIFF_RANGE:g}"]
+        dsheet = sheets.contact_sheet(dtitle, [_row_label(m, b, settings) for m, b in drows], [c.label for c in cs],
+                                      dtiles, tile_size=(res * zoom, res * zoom))
+        sheets.write_png(dsheet, os.path.join(out_dir, set_name, f"{set_name}_diff_sheet.png"))
     return path
+
+
+# -- one run -----------------------------------------------------------------------------------
+
+
+def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_blend=None, step="all", only=None,
+        chunk=None):
+    """Run ``step`` of the comparison set into ``out_dir`` (``comparison_plan``); return a :class:`RunResult`.
+
+    ``step`` "all" renders every truth and mode task and merges, in this process; "truth" and
+    "modes" run the tasks of chunk ``chunk`` = (I, N) (None: all) of the cases ``only``
+    (None: every case of the settings); "merge" builds the outputs from the parts. Writes,
+    per case, ``<set>/<case>/<MODE>.<backend>.exr|.png|.diff.png``, the truth's images and
+    the mask; per set the sheets; ``metrics.json``, ``report.md``, ``trade.png`` and
+    ``parts/``. A failed render is logged and recorded in ``failures``; the run goes on.
+    """
+    if step not in plan.STEPS:
+        raise ValueError(f"step {step!r} is not one of {', '.join(plan.STEPS)}")
+    settings.validate()
+    t0 = time.perf_counter()
+    os.makedirs(out_dir, exist_ok=True)
+    cases = plan.select_cases(settings, only)
+    with_flip = metrics.flip_available()
+    if not with_flip and settings.modes and step in ("all", "modes"):
+        log("warning: " + FLIP_MISSING)
+    result = RunResult()
+    try:
+        if step != "merge":
+            stage = build_stage()
+            # No cache (--no-cache): the truths still go through one, in the scratch folder, for this run only.
+            cache = TruthCache(cache_dir or os.path.join(scratch_dir(), "truth_cache"), read_cache_dirs)
+            px = settings.resolution ** 2
+            truths = plan.chunk(plan.truth_tasks(settings, cases), chunk) if step in ("all", "truth") else []
+            modes = plan.chunk(plan.mode_tasks(settings, cases), chunk) if step in ("all", "modes") else []
+            result.tasks = len(truths) + len(modes)
+            if not result.tasks:
+                log(f"nothing to do: chunk {chunk[0]}/{chunk[1]} of this step has no task" if chunk else
+                    "nothing to do")
+            jobs = []
+            for task in truths:
+                # Cached truths cost nothing: look their keys up first (cheap: materials only, no render),
+                # so the remaining-time estimate is right from the start.
+                try:
+                    found = [cache.lookup(k) is not None for _, _, k, _ in task_keys(stage, task, settings)]
+                except Exception:  # noqa: BLE001 - only the estimate depends on it; the task reports the error
+                    found = [False] * len(task.samples(settings))
+                jobs += [("truth", 0 if hit else n * px) for hit, n in zip(found, task.samples(settings), strict=True)]
+            def work(b):
+                n = settings.samples_for(b)
+                return (n + 1 + (sum(c for c in settings.trade_counts(b) if c != n) or 1)) * px
+
+            for _ in modes:
+                jobs += [(b, work(b)) for _m in settings.modes for b in settings.backends]
+            progress = cmp.Progress(jobs, log)
+            state = {"job": 0}
+
+            def done(seconds, kind_or_cached, label):
+                counted = kind_or_cached is not True
+                progress.finish(state["job"], seconds, label, counted=counted and seconds > 0)
+                state["job"] += 1
+
+            for task in truths:
+                start = state["job"]
+                part = run_truth_task(stage, task, settings, cache, log, done)
+                while state["job"] < start + len(task.samples(settings)):  # a failed task's remaining images
+                    done(0.0, True, f"{task.name} FAILED")
+                write_json(part, plan.truth_part_path(out_dir, task))
+                result.failures += part["failures"]
+                result.truth_keys += part["keys"]
+            for case in modes:
+                part = run_case(stage, case, settings, cache, out_dir, log, done, with_flip)
+                write_json(part, plan.case_part_path(out_dir, case))
+                result.records += part["records"]
+                result.failures += part["failures"]
+        if step in ("all", "merge"):
+            merged = merge(out_dir, settings, cases, log, seconds=(time.perf_counter() - t0) if step == "all" else None,
+                           stage_blend=stage_blend)
+            merged.truth_keys, merged.tasks = result.truth_keys, result.tasks
+            result = merged
+        else:
+            result.seconds = time.perf_counter() - t0
+    finally:
+        remove_scratch()
+    return result

@@ -157,6 +157,15 @@ def linear_to_srgb(x):
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(np.maximum(x, 0.0031308), 1 / 2.4) - 0.055)
 
 
+def flip_available():
+    """Whether the optional ``flip_evaluator`` package imports (the FLIP metrics need it)."""
+    try:
+        import flip_evaluator  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def flip_map(test, ref, dynamic_range="LDR"):
     """Per-pixel FLIP error (HxW, 0 = identical) of two linear images.
 
