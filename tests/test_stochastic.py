@@ -310,3 +310,46 @@ def test_13_albedo_grid_entries_do_not_depend_on_the_grid():
     one = S.albedo(slabs[1], [0.5], 2000, S.point_seed(slabs[1], 0.5, 2000, 3))
     assert np.array_equal(one.mean[0], grid.mean[1, 1])
     assert np.all(grid.stderr > 0) and np.all(grid.stderr < 0.02)  # a few thousand paths: SE below 0.02
+
+
+# -- the precomputed reference table ---------------------------------------------------------------------
+
+
+def test_14_reference_table_is_not_stale():
+    """The table is what the code computes now: same grid, paths and seed; four points recomputed (one per
+    kind of walk) agree to 0.1 SE (bit-identical on the machine that wrote it; 0.1 SE leaves room for
+    last-digit differences of another numpy or CPU, while any change to the walk or the seeds moves an MC
+    estimate by ~1 SE). Stale: ``PYTHONPATH=addon:lab python -m lama_lab.stochastic table``."""
+    t = S.reference_table()
+    labels, slabs, cos_o = S.reference_grid()
+    assert t.labels == labels and t.slabs == slabs and np.array_equal(t.cos_o, cos_o)
+    assert (t.paths, t.seed) == (S.TABLE_PATHS, S.TABLE_SEED)
+    assert np.isfinite(t.mean).all() and (t.mean >= 0).all() and (t.mean <= 1 + Z * t.stderr).all()
+    for label, j in [("diffuse|ior=1.5|r=0.0|tinted", 2), ("rough_gold|ior=2.2|r=0.3|clear", 4),
+                     ("glass|ior=3.0|r=0.6|tinted", 5), ("rough_copper|ior=1.1|r=0.0|clear", 0)]:
+        slab = slabs[labels.index(label)]
+        e = S.albedo(slab, [cos_o[j]], t.paths, S.point_seed(slab, cos_o[j], t.paths, t.seed))
+        m, se = t.row(label)
+        assert np.all(np.abs(e.mean[0] - m[j]) <= 0.1 * se[j] + 1e-12), label
+
+
+def test_15_reference_table_rows_with_an_exact_answer_agree_with_it():
+    """Every smooth row over a Lambertian, a smooth conductor or a smooth dielectric (and the bare bases with a
+    closed form) against the exact adding results."""
+    t = S.reference_table()
+    checked = 0
+    for label, slab, mean, se in zip(t.labels, t.slabs, t.mean, t.stderr, strict=True):
+        coats = slab.coats
+        if any(c.roughness > 0 for c in coats) or (isinstance(slab.base, S.Conductor) and slab.base.roughness > 0):
+            continue
+        if isinstance(slab.base, S.Lambert):
+            ex = _exact_stack_over_lambert(coats, slab.base.albedo, t.cos_o) if coats else np.broadcast_to(
+                slab.base.albedo, mean.shape)
+        elif isinstance(slab.base, S.Conductor):
+            ex = (_exact_stack_over_mirror(coats, slab.base, t.cos_o) if coats
+                  else exact.fresnel_conductor(t.cos_o, slab.base.n, slab.base.k))
+        else:
+            ex = _smooth_stack(coats, np.sqrt(1 - t.cos_o**2))[0][0]
+        assert np.all(np.abs(mean - ex) <= Z * se + QUAD + 1e-12), label
+        checked += 1
+    assert checked == 3 * (1 + len(S.TABLE_COAT_IORS) * len(S.TABLE_ABSORPTION))

@@ -42,15 +42,29 @@ deterministic for a given seed, path count and arguments):
   Delta components (the mirror reflection of a smooth top, a stack of smooth interfaces over a smooth
   conductor) are not in the slice; their energy is in the albedo.
 
-``albedo_grid`` evaluates many slabs at a few thousand paths per point (for other tests); each slab's
-seed is derived from its parameters, so a slab gives the same numbers wherever it sits in a grid.
+``albedo_grid`` evaluates many slabs at a few thousand paths per point (for other tests); each point's
+seed is derived from its parameters, so a point gives the same numbers wherever it sits in a grid.
+``reference_table()`` loads a precomputed grid (``reference_grid()``: diffuse, smooth and rough conductor
+and dielectric bases, bare and under coats of IOR 1.1-3, roughness 0-0.6, clear or tinted, views
+0-85 degrees; ``data/stochastic_albedo.npz``, written by ``python -m lama_lab.stochastic table`` with
+addon/ and lab/ on the path, staleness-tested).
+
+Usage::
+
+    from lama_lab import stochastic as S
+    slab = S.Slab((S.Coat(ior=1.6, roughness=0.3, absorption_color=(0.8, 0.5, 0.2), thickness=0.5),),
+                  S.Conductor(n=(0.18, 0.42, 1.37), k=(3.42, 2.35, 1.77), roughness=0.3))
+    a = S.albedo(slab, cos_o=[1.0, 0.5, 0.1], paths=20000, seed=0)       # a.mean, a.stderr: (3, 3)
+    f = S.brdf_slice(slab, 30.0, [-60, -30, 0, 45], paths=20000)         # f cos(theta_i): (4, 3)
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -689,3 +703,119 @@ def paths_per_second(slab: Slab, paths=20000, cos_o=(1.0, 0.5), seed=0) -> float
     """Measured throughput of ``albedo`` on this machine (paths walked to the end per second)."""
     e = albedo(slab, cos_o, paths, seed)
     return len(np.atleast_1d(cos_o)) * paths / e.seconds
+
+
+# -- a precomputed reference table (issue #10 item 4's grid) ---------------------------------------------
+
+TABLE_PATH = Path(__file__).resolve().parent / "data" / "stochastic_albedo.npz"
+TABLE_PATHS = 1 << 15  # paths per point (standard errors: see the table)
+TABLE_SEED = 10
+TABLE_VIEWS_DEG = (0.0, 30.0, 50.0, 65.0, 75.0, 85.0)
+TABLE_COAT_IORS = (1.1, 1.5, 2.2, 3.0)
+TABLE_COAT_ROUGHNESS = (0.0, 0.3, 0.6)
+TABLE_ABSORPTION = {"clear": ((1.0, 1.0, 1.0), 1.0, 0.0), "tinted": ((0.8, 0.5, 0.2), 1.0, 0.5)}  # colour, radius, d
+
+
+def table_bases():
+    """The bases of the reference grid, by name: (coats under the coat, base). A dielectric base is its
+    interface over Black (what it transmits does not come back)."""
+    from lama_layers.core import presets
+
+    gold, copper = presets.conductor("gold"), presets.conductor("copper")
+    return {
+        "diffuse": ((), Lambert((0.8, 0.6, 0.3))),
+        "gold": ((), Conductor(*gold, 0.0)),
+        "rough_gold": ((), Conductor(*gold, 0.3)),
+        "rough_copper": ((), Conductor(*copper, 0.2)),
+        "glass": ((dielectric(1.5, 0.0),), Black()),
+        "rough_glass": ((dielectric(1.5, 0.3),), Black()),
+    }
+
+
+def reference_grid():
+    """(labels, slabs, cos_o) of the reference table: every base bare (label "<base>") and under every coat
+    ("<base>|ior=<n>|r=<r>|<clear|tinted>"), at the views TABLE_VIEWS_DEG."""
+    labels, slabs = [], []
+    for name, (under, base) in table_bases().items():
+        labels.append(name)
+        slabs.append(Slab(under, base))
+        for ior in TABLE_COAT_IORS:
+            for r in TABLE_COAT_ROUGHNESS:
+                for absorb, (c, radius, d) in TABLE_ABSORPTION.items():
+                    labels.append(f"{name}|ior={ior}|r={r}|{absorb}")
+                    slabs.append(Slab((Coat(ior, r, c, radius, d),) + under, base))
+    return labels, slabs, np.cos(np.radians(TABLE_VIEWS_DEG))
+
+
+def slab_to_dict(slab: Slab) -> dict:
+    return {"coats": [dataclasses.asdict(c) for c in slab.coats], "base": type(slab.base).__name__,
+            "base_args": dataclasses.asdict(slab.base)}
+
+
+def slab_from_dict(d: dict) -> Slab:
+    kinds = {"Lambert": Lambert, "Conductor": Conductor, "Black": Black}
+    return Slab(tuple(Coat(**c) for c in d["coats"]), kinds[d["base"]](**d["base_args"]))
+
+
+@dataclasses.dataclass
+class ReferenceTable:
+    labels: list
+    slabs: list
+    cos_o: np.ndarray  # (M,)
+    mean: np.ndarray  # (S, M, 3)
+    stderr: np.ndarray  # (S, M, 3)
+    paths: int
+    seed: int
+
+    def row(self, key):
+        """(mean (M, 3), stderr (M, 3)) of a slab, by label or by Slab (KeyError if it is not in the table)."""
+        i = self.labels.index(key) if isinstance(key, str) else self.slabs.index(key)
+        return self.mean[i], self.stderr[i]
+
+
+def write_reference_table(path=TABLE_PATH, paths=TABLE_PATHS, seed=TABLE_SEED, log=print):
+    """Compute the reference grid (albedo_grid, point seeds) and write it as a small .npz."""
+    labels, slabs, cos_o = reference_grid()
+    t0 = time.perf_counter()
+    mean = np.zeros((len(slabs), cos_o.size, 3))
+    err = np.zeros_like(mean)
+    for i, slab in enumerate(slabs):
+        e = albedo_grid([slab], cos_o, paths, seed)
+        mean[i], err[i] = e.mean[0], e.stderr[0]
+        if log:
+            log(f"{i + 1}/{len(slabs)} {labels[i]}: {e.seconds:.1f} s, max SE {e.stderr.max():.4f}")
+    spec = json.dumps([slab_to_dict(s) for s in slabs])
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as f:
+        np.savez_compressed(f, labels=np.array(labels), spec=np.array(spec), cos_o=cos_o, mean=mean, stderr=err,
+                            paths=paths, seed=seed)
+    if log:
+        log(f"wrote {path}: {len(slabs)} slabs x {cos_o.size} views, {time.perf_counter() - t0:.0f} s")
+
+
+def reference_table(path=TABLE_PATH) -> ReferenceTable:
+    """The precomputed table (``python -m lama_lab.stochastic table`` writes it; tests/test_stochastic.py
+    checks it is not stale)."""
+    with np.load(path, allow_pickle=False) as z:
+        slabs = [slab_from_dict(d) for d in json.loads(str(z["spec"]))]
+        return ReferenceTable([str(s) for s in z["labels"]], slabs, z["cos_o"], z["mean"], z["stderr"],
+                              int(z["paths"]), int(z["seed"]))
+
+
+def _main(argv=None):
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m lama_lab.stochastic", description=__doc__.split("\n")[0])
+    p.add_argument("what", choices=("table", "speed"))
+    p.add_argument("--paths", type=int, default=TABLE_PATHS)
+    a = p.parse_args(argv)
+    if a.what == "table":
+        write_reference_table(paths=a.paths)
+    else:
+        for label, slab in zip(*reference_grid()[:2], strict=True):
+            if label.endswith("|ior=1.5|r=0.3|tinted") or label.endswith("|ior=2.2|r=0.0|clear"):
+                print(f"{label:32s} {paths_per_second(slab, paths=20000):9.0f} paths/s")
+
+
+if __name__ == "__main__":
+    _main()
