@@ -19,7 +19,7 @@ from lama_lab import stochastic as S
 pytestmark = pytest.mark.unit
 
 Z = 4.0
-QUAD = 1e-4  # midpoint / Gauss quadrature error of the exact side (n = 4096 resp. 24 x 24 over smooth lobes)
+QUAD = 1e-4  # midpoint / Gauss quadrature error of the exact side (midpoint n = 4096; Gauss 48 x 48)
 COS = np.cos(np.radians([0.0, 30.0, 60.0, 85.0]))
 GOLD = S.Conductor((0.18299, 0.42108, 1.37340), (3.42420, 2.34590, 1.77040), 0.3)
 MIRROR = S.Conductor((0.0, 0.0, 0.0), (1.0, 2.0, 4.0), 0.0)  # n = 0: |r_s| = |r_p| = 1 at every angle, F = 1
@@ -254,13 +254,13 @@ def test_09_single_scattering_slices_are_the_microfacet_brdf():
     (S.Slab((S.Coat(2.0, 0.0, (0.9, 0.7, 0.5), 1.0, 0.3), S.Coat(1.3, 0.5)), S.Lambert(0.7)), "top"),
 ])
 def test_10_slice_integrates_to_the_albedo(slab, delta):
-    """The hemisphere integral of the slice (24 x 24 Gauss-Legendre) plus the delta part it leaves out
+    """The hemisphere integral of the slice (12 x 12 Gauss-Legendre) plus the delta part it leaves out
     (a smooth top's mirror reflection; a smooth stack's, exactly) is the walk's albedo: next-event densities
     agree with what the walk samples, through smooth interfaces (Jacobian, inter-reflections) and at rough
     ones (reflection and transmission from either side, a lower IOR under a higher one)."""
     th = 40.0
-    wi, wt = _hemisphere(24)
-    est = S.brdf_cos(slab, S.in_plane(th), wi, paths=1500, seed=15, weights=wt)
+    wi, wt = _hemisphere(12)
+    est = S.brdf_cos(slab, S.in_plane(th), wi, paths=8000, seed=15, weights=wt)
     mu = np.cos(np.radians([th]))
     if delta == "none":
         d = 0.0
@@ -269,7 +269,7 @@ def test_10_slice_integrates_to_the_albedo(slab, delta):
     else:
         d = _smooth_stack(slab.coats, np.sqrt(1 - mu**2))[0][0][0]
     alb = S.albedo(slab, mu, paths=40000, seed=16)
-    tol = Z * np.hypot(est.integral[1], alb.stderr[0]) + 1e-3  # + the quadrature of the lobes (measured < 5e-4)
+    tol = Z * np.hypot(est.integral[1], alb.stderr[0]) + 1e-3  # + the quadrature (vs 48 x 48: < 5e-4 measured)
     assert np.all(np.abs(est.integral[0] + d - alb.mean[0]) <= tol)
 
 
