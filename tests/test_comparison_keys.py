@@ -4,6 +4,7 @@ not invalidate cached truths, and Blender 5.2 reuses 5.0's."""
 
 import pytest
 
+from lama_lab import comparison as cmp
 from lama_lab import comparison_keys as keys
 
 SOURCE = '''
@@ -167,3 +168,56 @@ def test_07_scene_fingerprint_holds_settings_that_differ_from_blenders_defaults(
     assert cache.rna_fingerprint(scene.cycles)["samples"] == prop.default + 1
     scene.cycles.samples = prop.default
     assert cache.rna_fingerprint(scene.cycles, non_default=False)["samples"] == prop.default
+
+
+KEYS_SCRIPT = """
+import json, sys
+sys.path[:0] = [sys.argv[1] + "/addon", sys.argv[1] + "/lab"]
+import lama_layers
+lama_layers.register()
+from lama_lab import comparison as cmp, comparison_plan as plan, comparison_run as run, comparison_stage as st
+stage = st.build_stage()
+s = cmp.settings_for("ci")
+print("KEYS " + json.dumps({t.name: [k for _, _, k, _ in run.task_keys(stage, t, s)]
+                            for t in plan.truth_tasks(s, plan.select_cases(s))}))
+"""
+
+
+def _keys_with(python):
+    import json
+    import os
+    import subprocess
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    proc = subprocess.run([python, "-c", KEYS_SCRIPT, root], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    line = next(line for line in proc.stdout.splitlines() if line.startswith("KEYS "))
+    return json.loads(line[5:])
+
+
+@pytest.mark.bpy
+def test_08_blender_5_0_and_5_2_key_every_truth_alike(blender):
+    """Before: the key held bpy.app.version_string, so Blender 5.2 re-rendered every truth of 5.0."""
+    import os
+    import sys
+
+    import bpy
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    other = {(5, 0): ".venv-5.2", (5, 2): ".venv"}.get(tuple(bpy.app.version[:2]))
+    python = os.path.join(root, other, "bin", "python") if other else None
+    if not python or not os.path.isfile(python):
+        pytest.skip(f"no environment of the other Blender here ({other}: make venv BLENDER=5.0|5.2)")
+    mine, theirs = _keys_with(sys.executable), _keys_with(python)
+    assert len(mine) == 3 * len(cmp.SETS) and mine == theirs
+
+
+@pytest.mark.bpy
+def test_09_every_render_of_the_set_pins_the_sampling_pattern(blender):
+    from lama_lab import comparison_run as run
+    from lama_lab import comparison_stage as st
+
+    stage = st.build_stage()
+    stage.scene.cycles.sampling_pattern = "AUTOMATIC"  # 5.2's default
+    run.configure(stage, 4, 0, 8, 16, "native")
+    assert stage.scene.cycles.sampling_pattern == cmp.SAMPLING_PATTERN

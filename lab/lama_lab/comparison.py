@@ -438,6 +438,11 @@ TRADE_SEED = 2  # the truth's curve: independent of the two seeds it is compared
 MODE_BOUNCES = 8  # one convex object in an environment: 8 is far more than its BSDF paths need
 TRUTH_BOUNCES = 32  # light crossing two interfaces of each shell and bouncing inside it (DESIGN.md measured with 32)
 MAX_SAMPLES = 1 << 24  # Cycles' limit
+# Cycles' sampling pattern, pinned for every render of the set: Blender 5.0's default is Tabulated
+# Sobol, 5.2's Automatic, which draws other samples -- unpinned, a 5.2 truth differs from the 5.0 one
+# of the same seed like another seed does (measured). Pinned, 5.2.3 renders 5.0.1's truth to an RMSE
+# of 1e-5 (float rounding; seed to seed: 0.056), so the two share cached truths (comparison_keys).
+SAMPLING_PATTERN = "TABULATED_SOBOL"
 MAX_RESOLUTION = 8192
 
 

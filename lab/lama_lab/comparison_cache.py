@@ -81,12 +81,18 @@ def _rna_default(p):
     return _plain(getattr(p, "default", None))
 
 
+# Deprecated settings that no longer change a render and warn when read (Blender 5.2: Light.use_nodes).
+_DEPRECATED = {"use_nodes"}
+
+
 def rna_fingerprint(struct, non_default=True):
     """Writable plain (bool/int/float/string/enum) RNA properties of ``struct`` as a dict;
     with ``non_default`` only those that differ from the property's default."""
     out = {}
     for p in struct.bl_rna.properties:
         if p.is_readonly or p.type not in ("BOOLEAN", "INT", "FLOAT", "STRING", "ENUM") or p.identifier == "name":
+            continue
+        if p.identifier in _DEPRECATED and isinstance(struct, bpy.types.Light):
             continue
         v = _plain(getattr(struct, p.identifier))
         if non_default and v == _rna_default(p):

@@ -5,16 +5,18 @@ everything that changes its pixels (``comparison_cache.truth_description``
 assembles it in Blender). Two parts of that description are decided here:
 
 The Blender version: :func:`blender_truth_class`
-    Measured (docs in ``TRUTH_RENDERERS``): Blender 5.2.3 renders the CI and a
-    48^2 x 256 spp set of truths of 5.0.1 as a *different noise realisation of
-    the same image* -- the same seed does not give the same pixels (same-seed
-    RMSE 5.0 vs 5.2 equals the seed-to-seed RMSE of either version, 0.012-0.125),
-    and the mean luminance agrees within the seed-to-seed spread (<= 0.14 % at
-    256 spp). A cached truth is compared only through its expectation (its
-    noise is independent of the mode renders either way), so 5.0 and 5.2
-    share one truth class and ``make render`` on 5.2 reuses 5.0's truths. A
-    version that was not measured gets a class of its own (its major.minor):
-    it re-renders rather than trusting an unmeasured Cycles.
+    Measured with the CI truths and a 48^2 x 256 spp set: Blender 5.0.1 and 5.2.3
+    draw other samples by default -- 5.0's sampling pattern is Tabulated Sobol,
+    5.2's Automatic -- so unpinned, a 5.2 truth differs from the 5.0 one of the
+    same seed like another seed does (same-seed RMSE = seed-to-seed RMSE,
+    0.012-0.125; mean luminance within the seed-to-seed spread, <= 0.14 % at
+    256 spp). With the pattern pinned (``comparison.SAMPLING_PATTERN``, every
+    render of the set), 5.2.3 renders 5.0.1's truth to an RMSE of 1e-5 (max
+    2e-4: float rounding; seed to seed 0.056) and every key of the preview set
+    is the same in both. So 5.0 and 5.2 share one truth class, and
+    ``make render`` on 5.2 reuses 5.0's truths. A version that was not measured
+    gets a class of its own (its major.minor) and re-renders rather than trust
+    an unmeasured Cycles; patch releases keep their minor's class.
 
 The OSL a truth renders: :func:`osl_used_source`
     A Lama group's Script node holds its shader with the generated headers

@@ -125,6 +125,7 @@ class Stage:
             try:
                 render.configure(self.scene, samples=4, resolution=(resolution, resolution), seed=0,
                                  bounces=1, transparent=True)
+                pin_sampling(self.scene)
                 px, _ = render.render_exr(self.scene, os.path.join(scratch_dir(), "mask.exr"))
             finally:
                 self.scene.render.film_transparent = False
@@ -134,6 +135,12 @@ class Stage:
         return self._masks[key]
 
 
+
+
+def pin_sampling(scene):
+    """Pin what ``render.configure`` leaves to Blender's default and Blender changed between versions:
+    Cycles' sampling pattern (``comparison.SAMPLING_PATTERN``)."""
+    scene.cycles.sampling_pattern = cmp.SAMPLING_PATTERN
 
 
 def _unit_sphere_mesh():

@@ -108,6 +108,7 @@ def write_plot(records, path, title=None):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     facts = analyse(found)
     floor = _mean([r.get("noise_floor_" + METRIC) for r in records if r.get("mode") == cmp.GROUND_TRUTH])
@@ -134,6 +135,7 @@ def write_plot(records, path, title=None):
             ax.axhline(floor, color="0.5", lw=0.8, ls="-.", label="truth noise floor")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("sampling seconds per render (samples x measured s/sample)")
         ax.set_title(cmp.BACKEND_LABELS[backend] + (" (exact OSL)" if backend == "osl" else " (native)"))
         ax.grid(True, which="both", lw=0.3, alpha=0.5)

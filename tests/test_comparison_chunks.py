@@ -1,0 +1,73 @@
+"""The comparison set as chunks (issue 12): truth tasks and mode tasks run two at a time into one cache and
+one output folder, then a merge, give the same metrics.json as a single run -- up to the measured times."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from lama_lab import comparison_plan as plan
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCRIPT = os.path.join(REPO, "scripts", "comparison_set.py")
+ARGS = ["--ci", "--sets", "rough_coat,bumpy_base", "--modes", "ROUGH_COATING,PRINCIPLED_COAT",
+        "--backend", "osl,native", "--no-committed-cache"]
+
+
+def _cmd(out, cache, *extra):
+    return [sys.executable, SCRIPT, *ARGS, "--out", str(out), "--cache-dir", str(cache), *extra]
+
+
+def _parallel(cmds, env):
+    procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO, env=env)
+             for c in cmds]
+    outs = [p.communicate(timeout=600)[0] for p in procs]
+    for p, o in zip(procs, outs, strict=True):
+        assert p.returncode == 0, o[-3000:]
+    return outs
+
+
+@pytest.mark.render
+def test_01_chunks_run_in_parallel_then_merged_equal_a_single_run(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, TMPDIR=str(tmp))
+    single, chunked = tmp_path / "single", tmp_path / "chunked"
+    proc = subprocess.run(_cmd(single, tmp_path / "cache_single"), capture_output=True, text=True, timeout=600,
+                          cwd=REPO, env=env)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    cache = tmp_path / "cache_chunks"
+    truth_logs = _parallel([_cmd(chunked, cache, "--step", "truth", "--chunk", f"{i}/2") for i in (1, 2)], env)
+    mode_logs = _parallel([_cmd(chunked, cache, "--step", "modes", "--chunk", f"{i}/2") for i in (1, 2)], env)
+    merge = subprocess.run(_cmd(chunked, cache, "--step", "merge"), capture_output=True, text=True, timeout=600,
+                           cwd=REPO, env=env)
+    assert merge.returncode == 0, merge.stdout[-3000:] + merge.stderr[-3000:]
+
+    a = json.loads((single / "metrics.json").read_text())
+    b = json.loads((chunked / "metrics.json").read_text())
+    assert not a["failures"] and not b["failures"]
+    assert len(a["records"]) == 2 * (1 + 2 * 2)  # two cases: the truth, two modes on two backends
+    assert plan.without_timing(b["records"]) == plan.without_timing(a["records"])
+    assert b["settings"] == a["settings"]
+    # Each truth image was rendered once, by one of the two truth tasks; the mode tasks rendered none.
+    rendered = [k for log in truth_logs for k in log.splitlines() if "GROUND_TRUTH" in k and "spp:" in k]
+    assert len(rendered) == 2 * (2 + 2) and not any("cached" in line for line in rendered)
+    assert not any("GROUND_TRUTH" in line and "spp:" in line for log in mode_logs for line in log.splitlines())
+    parts = sorted(os.listdir(chunked / "parts" / "truth"))
+    assert len(parts) == 2 * 3 and len(os.listdir(chunked / "parts" / "cases")) == 2
+    truths = [r for r in b["records"] if r["mode"] == "GROUND_TRUTH"]
+    assert all(not r["cached"] for r in truths)  # the job rendered them (as the single run did)
+    # The same outputs, and nothing left half-written or in the temporary folder.
+    files = {os.path.relpath(os.path.join(d, f), single) for d, _, fs in os.walk(single) for f in fs}
+    files_b = {os.path.relpath(os.path.join(d, f), chunked) for d, _, fs in os.walk(chunked) for f in fs}
+    assert files == files_b
+    assert {"report.md", "metrics.json", "trade.png", "rough_coat/rough_coat_sheet.png"} <= files
+    assert not [f for f in files_b if ".part" in f]
+    assert not [f for f in os.listdir(cache) if f.startswith(".") or ".part" in f]
+    assert os.listdir(tmp) == []
+    # A merge that meets a part made with other settings refuses it, by name.
+    stale = subprocess.run(_cmd(chunked, cache, "--step", "merge", "--samples", "4"), capture_output=True,
+                           text=True, timeout=600, cwd=REPO, env=env)
+    assert stale.returncode == 1 and "made with other settings (samples" in stale.stdout, stale.stdout[-2000:]
