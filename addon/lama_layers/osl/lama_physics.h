@@ -140,16 +140,41 @@ void lama_diffuse_exchange(float eta, color absorption_color, float x, output co
     r_in_out = max(all_paths_4 - escaped2_4, 0.0);
 }
 
+// Cosine-weighted hemispherical average of the dielectric Fresnel reflectance, eta >= 1
+// (Kulla & Conty 2017's fit; within 0.002 of the integral over 1-3). It is also the average
+// reflectance inside the escape cone seen from below: the cone maps onto the whole hemisphere.
+float lama_fresnel_average(float eta)
+{
+    return (max(eta, 1.0) - 1.0) / (4.08567 + (1.00071 * max(eta, 1.0)));
+}
+
+// Share x of a GGX lobe (alpha = roughness^2) that a view ray refracted into a coat of relative IOR eta makes on
+// the base and that stays near the mirror direction inside the escape cone: 1 for a mirror, falling
+// with alpha eta and toward grazing views (where the mirror direction nears the cone's edge).
+// A fit to the numerical integral (ESCAPE_FIT): x = 1 / (1 + w^p),
+// w = alpha (k eta cos_o^q + b ln(1 / cos_o)): 0 for a mirror, k alpha eta at normal view, the
+// logarithm taking over toward grazing.
+float lama_escape_in_cone(float cos_o, float roughness, float eta)
+{
+    float c = clamp(cos_o, 0.0001, 1.0);
+    return 1.0 / (1.0 + pow(max(lama_alpha(roughness) * (((2.555 * max(eta, 1.0)) * pow(c, 3.3251)) - (16.4692 * log(c))), 0.0), 1.9256));
+}
+
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
-// already applies (Cycles' layer(), or the native top's Fresnel mix):
-//   smooth base:  the light ray mirrors the view ray, both cross the coat at the refracted
-//                 angle:                tau^2 (1 - F) / (1 - E tau^2 F);
+// already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
+// base reflects first (its albedo E is the closure's own).
+//   glossy base: of the lobe the base reflects, the share P inside the escape cone leaves with
+//                T1 = P ((1 - F) x + (1 - F_avg)(1 - x)) (x: the share near the mirror direction,
+//                escape_in_cone); the in-cone rest P - T1 returns like the first time and bounces
+//                with E; the share 1 - P beyond the cone is totally reflected and goes on bouncing
+//                on the base until it scatters into the cone, which a rough base does sooner:
+//                escape K = e_out (1 + h) / 2 per bounce, h = alpha^2 / (alpha^2 + ESCAPE_TRAP).
+//                P = 1 / eta^2 + (1 - 1 / eta^2) x. A mirror (x = 1) gives tau^2 (1 - F) / (1 - E tau^2 F).
 //   diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
-//                 inside:               tau e_out / (1 - E r_in);
-// 1 / (1 - E ...) sums the inter-reflections between the base (albedo E) and the coat;
-// base_roughness in [0, 1] blends the two (1 = diffuse). fresnel_o is the coat's Fresnel at the
-// view angle, F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in the native
-// implementation, one node where the formula takes twenty).
+//                inside: tau e_out / (1 - E r_in).
+// tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
+// diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
+// the native implementation, one node where the formula takes twenty).
 color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo)
 {
     float e = max(eta, 1.0);
@@ -159,12 +184,18 @@ color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorpt
     color tau = (x > 0.0) ? pow(clamp(absorption_color, 0.0, 1.0), x / lama_refracted_cos(cos_o, e)) : color(1.0);
     float F = clamp(fresnel_o, 0.0, 1.0);
     color tau2 = tau * tau;
-    color w_smooth = (tau2 * (1.0 - F)) / max(1.0 - ((E * tau2) * F), 1e-06);
     color e_out_3;
     color r_in_4;
     lama_diffuse_exchange(e, absorption_color, x, e_out_3, r_in_4);
+    float a = lama_alpha(r_b);
+    float near = lama_escape_in_cone(cos_o, r_b, e);
+    float P = ((1.0 - (1.0 / (e * e))) * near) + (1.0 / (e * e));
+    float T1 = P * mix(1.0 - lama_fresnel_average(e), 1.0 - F, near);
+    color e_tau2 = E * tau2;
+    color K = e_out_3 * (0.5 + (((0.5 * a) * a) / ((a * a) + 0.048)));
+    color w_lobe = (tau2 * (T1 + ((P - T1) * ((e_tau2 * T1) / max(1.0 - (e_tau2 * (1.0 - T1)), 1e-06))))) + ((tau * (1.0 - P)) * ((E * K) / max(1.0 - (E * ((r_in_4 + e_out_3) - K)), 1e-06)));
     color w_diffuse = (tau * e_out_3) / max(1.0 - (E * r_in_4), 1e-06);
-    return mix(w_smooth, w_diffuse, r_b);
+    return mix(w_lobe, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
 }
 
 // Roughness a rough top of relative IOR eta gives the base it covers, seen from outside

@@ -146,19 +146,54 @@ def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR
     return e_out, o.max(all_ - escaped2, 0.0)
 
 
+# Escape of a glossy lobe through the coat: lab/lama_lab/escape.py fits these to a numerical
+# integration of GGX reflection under a smooth interface; tests/test_escape.py checks they are current.
+ESCAPE_FIT = (2.555, 1.9256, 3.3251, 16.4692)
+# Trapped light leaves a rough base's lobe sooner than a mirror's: h = a^2 / (a^2 + ESCAPE_TRAP).
+ESCAPE_TRAP = 0.048
+
+
+@formula
+def fresnel_average(o, eta: FLOAT) -> FLOAT:
+    """Cosine-weighted hemispherical average of the dielectric Fresnel reflectance, eta >= 1
+    (Kulla & Conty 2017's fit; within 0.002 of the integral over 1-3). It is also the average
+    reflectance inside the escape cone seen from below: the cone maps onto the whole hemisphere."""
+    e = o.max(eta, 1.0)
+    return (e - 1.0) / (4.08567 + 1.00071 * e)
+
+
+@formula
+def escape_in_cone(o, cos_o: FLOAT, roughness: FLOAT, eta: FLOAT) -> FLOAT:
+    """Share x of a GGX lobe (alpha = roughness^2) that a view ray refracted into a coat of relative IOR eta makes on
+    the base and that stays near the mirror direction inside the escape cone: 1 for a mirror, falling
+    with alpha eta and toward grazing views (where the mirror direction nears the cone's edge).
+    A fit to the numerical integral (ESCAPE_FIT): x = 1 / (1 + w^p),
+    w = alpha (k eta cos_o^q + b ln(1 / cos_o)): 0 for a mirror, k alpha eta at normal view, the
+    logarithm taking over toward grazing."""
+    k, p, q, b = ESCAPE_FIT
+    c = o.let("c", o.clamp(cos_o, 1e-4, 1.0))
+    w = alpha(o, roughness) * (k * o.max(eta, 1.0) * o.pow(c, q) - b * o.log(c))
+    return 1.0 / (1.0 + o.pow(o.max(w, 0.0), p))
+
+
 @formula
 def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
                    thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR) -> COLOR:
     """Weight of the base under a coat beyond the view-side Fresnel that the top's layering
-    already applies (Cycles' layer(), or the native top's Fresnel mix):
-      smooth base:  the light ray mirrors the view ray, both cross the coat at the refracted
-                    angle:                tau^2 (1 - F) / (1 - E tau^2 F);
+    already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
+    base reflects first (its albedo E is the closure's own).
+      glossy base: of the lobe the base reflects, the share P inside the escape cone leaves with
+                   T1 = P ((1 - F) x + (1 - F_avg)(1 - x)) (x: the share near the mirror direction,
+                   escape_in_cone); the in-cone rest P - T1 returns like the first time and bounces
+                   with E; the share 1 - P beyond the cone is totally reflected and goes on bouncing
+                   on the base until it scatters into the cone, which a rough base does sooner:
+                   escape K = e_out (1 + h) / 2 per bounce, h = alpha^2 / (alpha^2 + ESCAPE_TRAP).
+                   P = 1 / eta^2 + (1 - 1 / eta^2) x. A mirror (x = 1) gives tau^2 (1 - F) / (1 - E tau^2 F).
       diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
-                    inside:               tau e_out / (1 - E r_in);
-    1 / (1 - E ...) sums the inter-reflections between the base (albedo E) and the coat;
-    base_roughness in [0, 1] blends the two (1 = diffuse). fresnel_o is the coat's Fresnel at the
-    view angle, F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in the native
-    implementation, one node where the formula takes twenty)."""
+                   inside: tau e_out / (1 - E r_in).
+    tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
+    diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
+    the native implementation, one node where the formula takes twenty)."""
     e = o.let("e", o.max(eta, 1.0))
     r_b = o.let("r_b", o.clamp(base_roughness, 0.0, 1.0))
     x = o.let("x", o.max(thickness, 0.0) / o.max(absorption_radius, 1e-6))
@@ -168,10 +203,21 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
     tau = o.let("tau", o.select(o.gt(x, 0.0), path, o.color(1.0)))
     F = o.let("F", o.clamp(fresnel_o, 0.0, 1.0))
     tau2 = o.let("tau2", tau * tau)
-    w_smooth = o.let("w_smooth", tau2 * (1.0 - F) / o.max(1.0 - E * tau2 * F, 1e-6))
     e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
+    # glossy base
+    a = o.let("a", alpha(o, r_b))
+    near = o.let("near", escape_in_cone(o, cos_o, r_b, e))
+    inv_e2 = 1.0 / (e * e)
+    P = o.let("P", o.fma(1.0 - inv_e2, near, inv_e2))
+    T1 = o.let("T1", P * o.mix(1.0 - fresnel_average(o, e), 1.0 - F, near))
+    e_tau2 = o.let("e_tau2", E * tau2)
+    again = e_tau2 * T1 / o.max(1.0 - e_tau2 * (1.0 - T1), 1e-6)
+    K = o.let("K", e_out * (0.5 + 0.5 * a * a / (a * a + ESCAPE_TRAP)))
+    trapped = E * K / o.max(1.0 - E * (r_in + e_out - K), 1e-6)
+    w_lobe = o.let("w_lobe", tau2 * (T1 + (P - T1) * again) + tau * (1.0 - P) * trapped)
+    # diffuse base
     w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - E * r_in, 1e-6))
-    return o.mix(w_smooth, w_diffuse, r_b)
+    return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0))
 
 
 # -- a layer: what it tells its base, and what it tells the layer above ---------------------------------

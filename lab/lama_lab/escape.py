@@ -1,0 +1,189 @@
+"""Escape of a glossy base's lobe through a smooth coat, integrated numerically; the fit behind
+``formulas.ESCAPE_FIT`` and the random walk that checks ``coating_weight`` against it.
+
+A view ray refracted into a coat of relative IOR eta meets a GGX base (alpha) at cos_t. Of the light
+the base reflects (visible-normal sampling, Heitz 2018; weight G1 of the reflected direction), the
+share P leaves the base inside the escape cone and the share T gets through the interface
+(1 - F(mu, 1 / eta)). Samples are stratified on a fixed grid: the table is deterministic, so the
+test that the shipped fit is current recomputes it exactly.
+
+    PYTHONPATH=addon:lab python -m lama_lab.escape   # integrate, fit, print the constants for formulas.py
+"""
+
+import numpy as np
+
+from lama_layers.core.physics import formulas as F
+from lama_layers.core.physics.ops import evaluate
+
+from . import exact
+
+# the table the fit is made on: outside view sine, base roughness, coat IOR
+TABLE_SIN = (0.0, 0.2, 0.4, 0.55, 0.7, 0.8, 0.87, 0.92, 0.95, 0.97, 0.985, 0.995)
+TABLE_ROUGHNESS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+TABLE_IOR = (1.05, 1.2, 1.33, 1.5, 1.8, 2.2, 2.6, 3.0)
+
+
+def _strata(n):
+    """n x n stratified points in the unit square, centred in their cells."""
+    u = (np.arange(n) + 0.5) / n
+    a, b = np.meshgrid(u, u, indexing="ij")
+    return a.ravel(), b.ravel()
+
+
+def sample_visible_normal(wi, alpha, u1, u2):
+    """GGX visible normals for directions wi (..., 3) in the upper hemisphere (Heitz 2018)."""
+    vh = np.stack([alpha * wi[..., 0], alpha * wi[..., 1], wi[..., 2]], -1)
+    vh = vh / np.linalg.norm(vh, axis=-1, keepdims=True)
+    lensq = vh[..., 0] ** 2 + vh[..., 1] ** 2
+    t1 = np.where(lensq[..., None] > 0,
+                  np.stack([-vh[..., 1], vh[..., 0], np.zeros_like(lensq)], -1) /
+                  np.sqrt(np.maximum(lensq, 1e-30))[..., None], np.array([1.0, 0.0, 0.0]))
+    t2 = np.cross(vh, t1)
+    r, phi = np.sqrt(u1), 2.0 * np.pi * u2
+    p1, p2 = r * np.cos(phi), r * np.sin(phi)
+    s = 0.5 * (1.0 + vh[..., 2])
+    p2 = (1.0 - s) * np.sqrt(np.maximum(1.0 - p1 ** 2, 0.0)) + s * p2
+    nh = p1[..., None] * t1 + p2[..., None] * t2 + np.sqrt(np.maximum(0.0, 1.0 - p1 ** 2 - p2 ** 2))[..., None] * vh
+    ne = np.stack([alpha * nh[..., 0], alpha * nh[..., 1], np.maximum(1e-6, nh[..., 2])], -1)
+    return ne / np.linalg.norm(ne, axis=-1, keepdims=True)
+
+
+def smith_g1(w, alpha):
+    c = w[..., 2]
+    t2 = np.maximum(1.0 - c * c, 0.0) / np.maximum(c * c, 1e-12)
+    return np.where(c > 0, 2.0 / (1.0 + np.sqrt(1.0 + alpha ** 2 * t2)), 0.0)
+
+
+def _fresnel(cos_i, eta):
+    return evaluate(F.fresnel_dielectric, cos_i=np.clip(cos_i, 0.0, 1.0),
+                    eta=np.broadcast_to(eta, np.shape(cos_i)).astype(float))
+
+
+def reflect_lobe(cos_t, alpha, n=80):
+    """Directions a GGX base reflects light arriving at cos_t into, with their weights G1."""
+    u1, u2 = _strata(n)
+    wi = np.broadcast_to(np.array([np.sqrt(max(1.0 - cos_t * cos_t, 0.0)), 0.0, cos_t]), (u1.size, 3))
+    m = sample_visible_normal(wi, alpha, u1, u2)
+    wr = 2.0 * np.sum(wi * m, -1, keepdims=True) * m - wi
+    return wr, smith_g1(wr, alpha)
+
+
+def escape(sin_o, roughness, eta, n=80):
+    """(T, P) for a view of sine sin_o outside: the share of the base's lobe that gets out, and the
+    share inside the escape cone."""
+    cos_t = float(np.sqrt(1.0 - (sin_o / eta) ** 2))
+    wr, g = reflect_lobe(cos_t, roughness ** 2, n)
+    mu_c = np.sqrt(1.0 - 1.0 / eta ** 2)
+    out = 1.0 - _fresnel(wr[..., 2], 1.0 / eta)
+    return float(np.sum(g * out) / np.sum(g)), float(np.sum(g * (wr[..., 2] > mu_c)) / np.sum(g))
+
+
+def table(n=80):
+    """T and P over TABLE_SIN x TABLE_ROUGHNESS x TABLE_IOR."""
+    shape = (len(TABLE_SIN), len(TABLE_ROUGHNESS), len(TABLE_IOR))
+    t, p = np.zeros(shape), np.zeros(shape)
+    for i, s in enumerate(TABLE_SIN):
+        for j, r in enumerate(TABLE_ROUGHNESS):
+            for k, eta in enumerate(TABLE_IOR):
+                t[i, j, k], p[i, j, k] = escape(s, r, eta, n)
+    return t, p
+
+
+def _grid():
+    s, r, e = np.meshgrid(TABLE_SIN, TABLE_ROUGHNESS, TABLE_IOR, indexing="ij")
+    return np.sqrt(1.0 - s * s), r, e
+
+
+def fitted_escape(theta=None):
+    """T over the table as the formulas model it (escape_in_cone with theta; the shipped fit by default)."""
+    c, r, e = _grid()
+    if theta is None:
+        near = evaluate(F.escape_in_cone, cos_o=c, roughness=r, eta=e)
+    else:
+        k, p, q, b = theta
+        c = np.maximum(c, 1e-4)
+        w = r ** 2 * (k * e * c ** q - b * np.log(c))
+        near = 1.0 / (1.0 + np.abs(w) ** p)
+    near = np.asarray(near).reshape(c.shape)
+    fo = _fresnel(c, e)
+    pin = 1.0 / e ** 2 + (1.0 - 1.0 / e ** 2) * near
+    f_avg = np.asarray(evaluate(F.fresnel_average, eta=e)).reshape(c.shape)
+    return pin * ((1.0 - fo) * near + (1.0 - f_avg) * (1.0 - near))
+
+
+def fit_weights():
+    """Errors count as much as the light they concern: the share the view-side Fresnel lets in."""
+    c, r, e = _grid()
+    return 1.0 - _fresnel(c, e)
+
+
+def fit(t, start=None, iterations=500):
+    """Least squares (Levenberg-Marquardt) of the escape model's constants to the table t."""
+    th = np.array(start if start is not None else F.ESCAPE_FIT, float)
+    wgt = fit_weights()
+
+    def res(x):
+        return (wgt * (fitted_escape(x) - t)).ravel()
+
+    lam = 1e-2
+    for _ in range(iterations):
+        r0 = res(th)
+        jac = np.stack([(res(th + d) - r0) / 1e-6 for d in np.eye(th.size) * 1e-6], 1)
+        a, g = jac.T @ jac, jac.T @ r0
+        step = np.linalg.solve(a + lam * np.diag(np.diag(a)) + 1e-12 * np.eye(th.size), -g)
+        if np.sum(res(th + step) ** 2) < np.sum(r0 ** 2):
+            th, lam = th + step, lam * 0.5
+        else:
+            lam *= 4.0
+    return th
+
+
+def random_walk(cos_o, eta, roughness, n, k, paths=20000, seed=0, bounces=80):
+    """Energy a smooth clear coat (eta) lets out of a rough conductor base (n, k in air), per unit of
+    the light the base reflects first: what coating_weight models. The base reflects with GGX and an
+    energy-conserving approximation of its multiple scattering (the masked share reflects again with
+    the facet's Fresnel, as Cycles' multi_ggx keeps it); the interface transmits 1 - F, reflects F,
+    totally reflects beyond the cone. Returns (weight, first-bounce albedo)."""
+    rng = np.random.default_rng(seed)
+    alpha = roughness ** 2
+    cos_t = np.sqrt(1.0 - (1.0 - cos_o ** 2) / eta ** 2)
+    d = np.broadcast_to(np.array([np.sqrt(1.0 - cos_t ** 2), 0.0, -cos_t]), (paths, 3)).copy()
+    w = np.ones((paths, 3))
+    alive = np.ones(paths, bool)
+    n_rel, k_rel = np.asarray(n) / eta, np.asarray(k) / eta
+    out, first = np.zeros(3), None
+    for _ in range(bounces):
+        wi = -d
+        m = sample_visible_normal(wi, alpha, rng.random(paths), rng.random(paths))
+        wr = 2.0 * np.sum(wi * m, -1, keepdims=True) * m - wi
+        g1 = smith_g1(wr, alpha)[:, None]
+        wr[:, 2] = np.abs(wr[:, 2])
+        fm = exact.fresnel_conductor(np.clip(np.sum(wi * m, -1), 0.0, 1.0), n_rel, k_rel)
+        w = w * fm * (g1 + (1.0 - g1) * fm)
+        if first is None:
+            first = w.sum(0) / paths
+        leaves = (rng.random(paths) > _fresnel(wr[:, 2], 1.0 / eta)) & alive
+        out += w[leaves].sum(0) / paths
+        alive &= ~leaves
+        w[~alive] = 0.0
+        d = wr * np.array([1.0, 1.0, -1.0])
+        if not alive.any():
+            break
+    return out / first, first
+
+
+def fit_error(t, theta=None):
+    """(weighted RMS, mean |error|, weighted max |error|) of a fit (the shipped one by default) on t."""
+    err = fitted_escape(theta) - t
+    we = fit_weights() * err
+    return float(np.sqrt(np.mean(we ** 2))), float(np.abs(err).mean()), float(np.abs(we).max())
+
+
+if __name__ == "__main__":
+    t, _ = table()
+    def report(label, theta, err):
+        print(f"{label} ESCAPE_FIT = {theta}  weighted RMS {err[0]:.4f}, mean {err[1]:.4f}, weighted max {err[2]:.3f}")
+
+    report("shipped ", F.ESCAPE_FIT, fit_error(t))
+    th = fit(t)
+    report("refitted", tuple(round(float(x), 4) for x in th), fit_error(t, th))

@@ -1,0 +1,72 @@
+"""The coat's escape model (formulas.coating_weight for a glossy base) against numerical integration
+and a random walk through the layer (lab/lama_lab/escape.py)."""
+
+import numpy as np
+import pytest
+
+from lama_lab import escape
+from lama_layers.core.physics import formulas as F
+from lama_layers.core.physics.ops import evaluate
+
+pytestmark = pytest.mark.unit
+
+GOLD = ((0.18299, 0.42108, 1.3734), (3.4242, 2.3459, 1.7704))
+COPPER = ((0.27105, 0.67693, 1.31640), (3.60920, 2.62480, 2.29210))
+
+
+def test_01_shipped_escape_fit_is_current():
+    """The constants in formulas.ESCAPE_FIT are the fit to today's integration: refitting them does
+    not do noticeably better (a changed integrator or table shows up here)."""
+    t, p = escape.table()
+    assert np.all((t >= 0) & (t <= p + 1e-9) & (p <= 1 + 1e-9)), "T is a part of P, P a share"
+    shipped = escape.fit_error(t)
+    refit = escape.fit_error(t, escape.fit(t, iterations=150))
+    assert shipped[0] <= 1.05 * refit[0] + 1e-4, f"rerun python -m lama_lab.escape: shipped {shipped}, refit {refit}"
+    assert shipped[1] <= 0.04 and shipped[2] <= 0.22, shipped
+
+
+def test_02_escape_limits():
+    """A mirror lobe stays inside the cone (x = 1); a rough one spreads (x falls with alpha eta)."""
+    def x(c, r, e):
+        return float(evaluate(F.escape_in_cone, cos_o=np.float64(c), roughness=np.float64(r), eta=np.float64(e)))
+
+    assert x(1.0, 0.0, 3.0) == pytest.approx(1.0, abs=1e-9)
+    assert x(1.0, 0.3, 1.5) > x(1.0, 0.3, 3.0) > x(1.0, 0.6, 3.0)
+    assert x(1.0, 0.3, 2.2) > x(0.34, 0.3, 2.2)
+
+
+def _weight(cos_o, eta, roughness, albedo):
+    fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(cos_o), eta=np.float64(eta))
+    w = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, eta=np.float64(eta),
+                 absorption_color=np.ones(3), absorption_radius=np.float64(1.0), thickness=np.float64(0.0),
+                 base_roughness=np.float64(roughness), base_albedo=albedo)
+    return np.asarray(w), float(fo)
+
+
+def test_03_mirror_base_is_the_exact_series():
+    """x = 1 (roughness 0): the weight is tau^2 (1 - F) / (1 - E tau^2 F), the smooth coat's series."""
+    for eta in (1.1, 1.5, 3.0):
+        for c in (1.0, 0.5, 0.1):
+            e = np.array([0.9, 0.5, 0.1])
+            w, f = _weight(c, eta, 0.0, e)
+            np.testing.assert_allclose(w, (1 - f) / (1 - e * f), rtol=1e-6)
+
+
+def test_04_rough_conductor_under_a_coat_matches_the_random_walk():
+    """Directional albedo of the base's share, (1 - F) w E, against a random walk through a smooth coat
+    over rough gold and copper: IOR 1.5-3, roughness 0.1-0.7, views 0-70 degrees. Measured: mean 0.026,
+    max 0.062 (the previous blend of mirror and diffuse exchange by roughness: mean 0.076, max 0.139;
+    it was +0.09 for rough gold under IOR 2.2 at 70 degrees, where total internal reflection traps light)."""
+    errors = []
+    for n, k in (GOLD, COPPER):
+        for eta in (1.5, 2.2, 3.0):
+            for r in (0.1, 0.3, 0.5, 0.7):
+                for c in (1.0, 0.707, 0.342):
+                    truth, albedo = escape.random_walk(c, eta, r, n, k, paths=4000)
+                    w, f = _weight(c, eta, r, albedo)
+                    errors.append(np.abs((w - truth) * albedo * (1 - f)).max())
+    assert np.mean(errors) <= 0.035 and np.max(errors) <= 0.1, (np.mean(errors), np.max(errors))
+    # the issue's case: rough gold (0.3) under IOR 2.2 at 70 degrees, which the old model had 0.12 too bright
+    truth, albedo = escape.random_walk(0.342, 2.2, 0.3, *GOLD, paths=8000)
+    w, f = _weight(0.342, 2.2, 0.3, albedo)
+    assert np.abs((w - truth) * albedo * (1 - f)).max() <= 0.05
