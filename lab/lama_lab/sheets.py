@@ -145,7 +145,7 @@ def to_display(linear):
 # Signed difference images: luminance of (render - truth), blue where the
 # render is darker, red where it is brighter, full colour at DIFF_RANGE.
 # Both images are box-filtered over DIFF_BLUR x DIFF_BLUR pixels first: the
-# truth's per-pixel noise (DESIGN.md: far above a BSDF render's) would
+# truth's per-pixel noise (far above a BSDF render's) would
 # otherwise hide the structure of the error.
 DIFF_RANGE = 0.1
 DIFF_BLUR = 3
