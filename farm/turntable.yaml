@@ -73,6 +73,43 @@ parameterDefinitions:
     allowedValues: [cpu, gpu, auto]
     default: cpu
     description: "Cycles device: cpu (exact OSL), gpu (refused without one; OptiX runs OSL, other GPUs the native implementation), auto."
+  - name: HdriRotation
+    type: STRING
+    default: ""
+    description: Degrees to turn the HDRI (counter-clockwise from above); empty for 0.
+  - name: HdriStrength
+    type: STRING
+    default: ""
+    description: HDRI intensity; empty for 1.
+  - name: Blend
+    type: PATH
+    objectType: FILE
+    dataFlow: IN
+    default: ""
+    description: A .blend holding the asset (Object) and/or a camera (Camera); empty for none.
+  - name: Object
+    type: STRING
+    default: ""
+    description: The object of Blend to put the material on; empty for the shader ball.
+  - name: Camera
+    type: STRING
+    default: ""
+    description: A camera of Blend, or elevation=DEG,focal=MM,distance=M; empty for the stage camera.
+  - name: LightSpin
+    type: STRING
+    allowedValues: ["no", "yes"]
+    default: "no"
+    description: Also render the light spin (subject still, key light and environment turning).
+  - name: Passes
+    type: STRING
+    allowedValues: ["no", "yes"]
+    default: "no"
+    description: Also write a multilayer EXR of Cycles' light passes per frame; the sheet shows a row per pass.
+  - name: Exr
+    type: STRING
+    allowedValues: ["no", "yes"]
+    default: "no"
+    description: Keep linear float EXR frames beside the PNGs.
 steps:
   - name: Render
     parameterSpace:
@@ -97,6 +134,14 @@ steps:
             - "--resolution={{Param.Resolution}}"
             - "--samples={{Param.Samples}}"
             - "--hdri={{Param.Hdri}}"
+            - "--hdri-rotation={{Param.HdriRotation}}"
+            - "--hdri-strength={{Param.HdriStrength}}"
+            - "--blend={{Param.Blend}}"
+            - "--object={{Param.Object}}"
+            - "--camera={{Param.Camera}}"
+            - "--light-spin={{Param.LightSpin}}"
+            - "--passes={{Param.Passes}}"
+            - "--exr={{Param.Exr}}"
             - "--engine"
             - "{{Param.Engine}}"
             - "--device"
@@ -124,6 +169,14 @@ steps:
             - "--resolution={{Param.Resolution}}"
             - "--samples={{Param.Samples}}"
             - "--hdri={{Param.Hdri}}"
+            - "--hdri-rotation={{Param.HdriRotation}}"
+            - "--hdri-strength={{Param.HdriStrength}}"
+            - "--blend={{Param.Blend}}"
+            - "--object={{Param.Object}}"
+            - "--camera={{Param.Camera}}"
+            - "--light-spin={{Param.LightSpin}}"
+            - "--passes={{Param.Passes}}"
+            - "--exr={{Param.Exr}}"
             - "--engine"
             - "{{Param.Engine}}"
             - "--device"

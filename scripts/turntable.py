@@ -71,6 +71,8 @@ def _int_or_default(text):
 
 
 def _float(text):
+    if text.strip() == "":
+        return None
     try:
         x = float(text)
     except ValueError:
@@ -78,6 +80,20 @@ def _float(text):
     if not math.isfinite(x):
         raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
     return x
+
+
+def _yes_no(text):
+    """A flag's value: ``--passes`` alone is yes; ``--passes=yes|no`` (farm templates pass one or the other)."""
+    value = text.strip().lower()
+    if value in ("yes", "true", "1", "on"):
+        return True
+    if value in ("no", "false", "0", "off", ""):
+        return False
+    raise argparse.ArgumentTypeError(f"expected yes or no, got {text!r}")
+
+
+def _flag(group, name, help_text):
+    group.add_argument(name, nargs="?", const=True, default=False, type=_yes_no, metavar="yes|no", help=help_text)
 
 
 def make_parser():
@@ -106,8 +122,7 @@ def make_parser():
     light.add_argument("--hdri-rotation", type=_float, metavar="DEG",
                        help="turn the HDRI about the vertical axis (counter-clockwise from above)")
     light.add_argument("--hdri-strength", type=_float, metavar="X", help="HDRI intensity (default 1)")
-    light.add_argument("--light-spin", action="store_true",
-                       help="also render a second spin: subject still, key light and environment (HDRI) turning")
+    _flag(light, "--light-spin", "also render a second spin: subject still, key light and environment (HDRI) turning")
     out = p.add_argument_group("output and quality")
     out.add_argument("--out", default=os.path.join("out", "turntables"), metavar="DIR",
                      help="output folder (default: %(default)s)")
@@ -119,10 +134,9 @@ def make_parser():
     out.add_argument("--samples", type=_int_or_default, metavar="N", help="override the quality's samples per pixel")
     out.add_argument("--seed", type=int, default=0, help="Cycles seed, the same for every frame (default: 0)")
     out.add_argument("--fps", type=int, default=24, help="MP4 frame rate (default: %(default)s)")
-    out.add_argument("--exr", action="store_true", help="keep linear float EXR frames beside the PNGs")
-    out.add_argument("--passes", action="store_true",
-                     help="also write a multilayer EXR per frame with Cycles' light passes (diffuse, glossy, "
-                          "transmission; direct, indirect, colour) and show passes on the sheet")
+    _flag(out, "--exr", "keep linear float EXR frames beside the PNGs")
+    _flag(out, "--passes", "also write a multilayer EXR per frame with Cycles' light passes (diffuse, glossy, "
+                           "transmission; direct, indirect, colour) and show passes on the sheet")
     out.add_argument("--sheet-frames", type=int, default=8, metavar="N",
                      help="evenly spaced frames on the contact sheet (default: %(default)s)")
     out.add_argument("--sheet-passes", metavar="LIST",

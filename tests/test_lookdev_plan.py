@@ -48,12 +48,12 @@ def test_02_resolution_camera_and_pass_options():
     for bad in ("33", "0", "2x3x4", "abc", "64x", "40000"):
         with pytest.raises(plan.InputError, match="--resolution"):
             plan.parse_resolution(bad)
-    assert plan.parse_camera(None).is_default
+    assert plan.parse_camera(None).is_default and plan.parse_camera(" ").is_default
     assert plan.parse_camera("ShotCam") == plan.CameraChoice(name="ShotCam")
     assert plan.parse_camera("elevation=20, focal=85,distance=auto") == plan.CameraChoice(elevation=20.0, focal=85.0)
     assert plan.parse_camera("distance=4").distance == 4.0
     for bad, match in (("elevation=95", "between"), ("zoom=2", "not one of"), ("focal=abc", "not a number"),
-                       ("focal=nan", "between"), ("elevation=1,elevation=2", "twice"), ("", "expected NAME")):
+                       ("focal=nan", "between"), ("elevation=1,elevation=2", "twice"), ("elevation=", "not a number")):
         with pytest.raises(plan.InputError, match=match):
             plan.parse_camera(bad)
     assert plan.parse_sheet_passes("combined, glossy") == ("combined", "glossy")

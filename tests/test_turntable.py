@@ -555,6 +555,8 @@ def _cases(d):
         (["--spec", s, "--out", d / "afile" / "sub"], "cannot be created"),
         (["--spec", s, "--no-finish", "--finish-only"], "exclude each other"),
         (["--spec", s, "--finish-only", "--chunk", "1/2"], "--finish-only renders nothing"),
+        (["--spec", s, "--passes=maybe"], "argument --passes: expected yes or no"),
+        (["--spec", s, "--hdri-rotation", "x"], "argument --hdri-rotation: invalid number"),
         (["--spec", s, "--bogus"], "unrecognized arguments: --bogus"),
     ]
 
@@ -601,8 +603,10 @@ def test_23_arguments_after_double_dash_are_the_scripts():
     assert plan.script_args([str(SCRIPT), "--frames", "3"], script.__file__) == ["--frames", "3"]
     assert plan.script_args(["blender", "-b", "-P", str(SCRIPT)], script.__file__) == []
     assert os.path.basename(script.REPO) == REPO.name
-    args = script.make_parser().parse_args(["--spec", "x.json", "--resolution=", "--samples=", "--hdri="])
-    assert (args.resolution, args.samples, args.hdri) == ("", None, "")  # empty farm values: the defaults
+    args = script.make_parser().parse_args(["--spec", "x.json", "--resolution=", "--samples=", "--hdri=",
+                                            "--hdri-rotation=", "--camera=", "--passes=no", "--light-spin=yes"])
+    assert (args.resolution, args.samples, args.hdri, args.hdri_rotation) == ("", None, "", None)
+    assert (args.camera, args.passes, args.light_spin) == ("", False, True)  # farm templates pass every option
 
 
 _MAKE_MATERIALS = r"""

@@ -106,11 +106,9 @@ CAMERA_KEYS = {"elevation": (-89.0, 89.0), "focal": (1.0, 5000.0), "distance": (
 
 def parse_camera(text):
     """``elevation=20,focal=85,distance=4`` (any subset) or the name of a camera in the ``--blend`` file."""
-    if text is None:
+    if text is None or not text.strip():  # empty: the default (as farm templates pass an unset value)
         return CameraChoice()
     if "=" not in text:
-        if not text.strip():
-            raise InputError("--camera '': expected NAME or elevation=DEG,focal=MM,distance=M")
         return CameraChoice(name=text.strip())
     values = {}
     for part in text.split(","):
