@@ -299,7 +299,8 @@ def test_10_full_disk_is_exit_3_and_leaves_nothing_taken_as_done(tmp_path):
     assert line, proc.stdout + proc.stderr
     r = json.loads(line[len("RESULT"):])
     assert r["rc1"] == EXIT_RENDER_FAILED, r
-    assert "render failed" in r["err1"][0] and ("disk" in r["err1"][0] or "space" in r["err1"][0]), r
+    assert r["err1"][0].startswith("turntable: render failed: cannot write output: "), r
+    assert "is it full?" in r["err1"][0] or "no space left on the disk" in r["err1"][0], r
     assert 0 < len(r["frames1"]) < 24 and r["ok1"] == r["frames1"], r  # every frame left is complete
     assert not [n for n in r["names1"] if ".part" in n or n.endswith(".mp4")], r
     assert r["rc2"] == 0, r

@@ -264,7 +264,7 @@ def _space_hint(folder):
     except OSError:
         return ""
     free = st.f_bavail * st.f_frsize
-    return f"; {free} bytes free on the disk -- is it full?" if free < 4 * 1024 * 1024 else ""
+    return f"; {free} bytes free on the disk: is it full?" if free < 4 * 1024 * 1024 else ""
 
 
 def _write_parts(parts, path, meta, compare=True):
@@ -294,12 +294,20 @@ def _write_parts(parts, path, meta, compare=True):
         if not ok:
             raise ImageWriteError(f"{path}: write failed ({_msg(out.geterror()) or _msg(o.geterror())}"
                                   f"{_space_hint(folder)})")
-        inp = _open(tmp)
+        try:
+            inp = _open(tmp)
+        except ImageReadError:
+            raise ImageWriteError(f"{path}: short write, the file written cannot be read back"
+                                  f"{_space_hint(folder)}") from None
         try:
             for i, (spec, px) in enumerate(parts):
                 if not inp.seek_subimage(i, 0):
                     raise ImageWriteError(f"{path}: part {i} missing after writing{_space_hint(folder)}")
-                back = _read_subimage(inp, tmp, spec.format)
+                try:
+                    back = _read_subimage(inp, tmp, spec.format)
+                except ImageReadError:
+                    raise ImageWriteError(f"{path}: short write, the file written cannot be read back"
+                                          f"{_space_hint(folder)}") from None
                 if back.shape != px.shape or (compare and not np.array_equal(back, px, equal_nan=True)):
                     raise ImageWriteError(f"{path}: what was read back differs from what was written"
                                           f"{_space_hint(folder)}")
@@ -313,7 +321,7 @@ def _write_parts(parts, path, meta, compare=True):
             raise
         if e.errno == errno.ENOSPC:
             raise ImageWriteError(errno.ENOSPC, f"{path}: no space left on the disk") from None
-        raise ImageWriteError(e.errno, f"{path}: cannot write image ({e.strerror or e})") from None
+        raise ImageWriteError(f"{path}: cannot write image ({e.strerror or e}{_space_hint(folder)})") from None
     except BaseException:
         if os.path.exists(tmp):
             os.remove(tmp)

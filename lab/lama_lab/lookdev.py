@@ -672,7 +672,7 @@ def _space(path):
     except OSError:
         return ""
     free = st.f_bavail * st.f_frsize
-    return f"; {free} bytes free on the disk -- is it full?" if free < 4 * 1024 * 1024 else ""
+    return f"; {free} bytes free on the disk: is it full?" if free < 4 * 1024 * 1024 else ""
 
 
 def movie_frame_count(path):

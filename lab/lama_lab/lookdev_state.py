@@ -205,7 +205,7 @@ def write_json(path, obj):
             raise
         if e.errno == errno.ENOSPC:
             raise OutputError(errno.ENOSPC, f"{path}: no space left on the disk") from None
-        raise OutputError(e.errno, f"{path}: cannot write ({e.strerror or e})") from None
+        raise OutputError(f"{path}: cannot write ({e.strerror or e})") from None
     return path
 
 
