@@ -44,9 +44,9 @@ from .lookdev_plan import (  # noqa: F401  (re-exported: the lookdev API)
     Progress,
     RenderFailed,
     Settings,
-    _check_unique,
     angle_label,
     check_blend,
+    check_unique,
     describe_modes,
     frame_window,
     frames_text,
@@ -89,7 +89,7 @@ def jobs_from_blend(path, names=None):
         if not names:
             raise InputError(f"{path}: has no materials")
     jobs = [Job(name=slug(n), label=n, mode="", blend=path, material_name=n) for n in names]
-    _check_unique(jobs)
+    check_unique(jobs)
     return jobs
 
 
@@ -550,7 +550,8 @@ def finish_overview(finished, out_dir, ctx, log=print):
             tiles.append([sheets.shrink(sheets.read_png(paths.png(f)), THUMB) for f in picked])
             captions.append([angle_label(f, settings.frames) for f in picked])
         stamp = finished[0][1]["title"][-1]
-        img = sheets.contact_sheet(["Lama Layers turntables", "", stamp], rows, [""] * len(picked), tiles,
+        img = sheets.contact_sheet(["Lama Layers turntables", f"{len(finished)} materials, object spin", stamp],
+                                   rows, [""] * len(picked), tiles,
                                    captions, scale=_sheet_scale(tiles))
         sheets.write_png(img, path, {"key": key})
         log(f"wrote side-by-side sheet {path}")

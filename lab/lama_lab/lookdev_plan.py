@@ -248,7 +248,7 @@ def jobs_from_specs(paths):
         spec = specs_mod.load_spec(path)
         stem = os.path.splitext(os.path.basename(path))[0]
         jobs.append(Job(name=slug(stem), label=stem, mode=describe_modes(spec), spec=spec))
-    _check_unique(jobs)
+    check_unique(jobs)
     return jobs
 
 
@@ -268,7 +268,7 @@ def check_blend(path):
         raise InputError(f"{path}: not a .blend file")
 
 
-def _check_unique(jobs):
+def check_unique(jobs):
     seen = {}
     for job in jobs:
         if job.name in seen:
