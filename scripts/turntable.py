@@ -99,7 +99,7 @@ def _flag(group, name, help_text):
 def make_parser():
     p = Parser(prog="turntable.py",
                description="Render a lookdev turntable of each Lama material: a shader ball (or your asset) on a "
-                           "stage with 18%% grey and chrome spheres and a colour chart, lit by a gradient "
+                           "stage with 18 % grey and chrome spheres and a colour chart, lit by a gradient "
                            "environment and a key light or by an HDRI.",
                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     src = p.add_argument_group("materials and stage")
