@@ -138,6 +138,8 @@ def parse_args(argv):
                    help=f"comma-separated, of {','.join(cmp.ALL_MODES)} (the truth is always rendered)")
     p.add_argument("--cases-per-set", type=_per_set, default=QUALITY, metavar="N|all|quality",
                    help="keep only the first N cases of each set (default: the quality's; ci: 1)")
+    p.add_argument("--trade-cases-per-set", type=_per_set, default=QUALITY, metavar="N|all|quality",
+                   help="how many cases of each set draw the trade plot (default: the quality's; preview: 1)")
     p.add_argument("--only", nargs="+", metavar="CASE", help="only these cases (set/case or case names)")
     p.add_argument("--step", choices=plan.STEPS, default="all",
                    help="all (default): every step in this process; truth, modes, merge: one step (farm tasks)")
@@ -194,8 +196,9 @@ def parse_args(argv):
                                     truth_samples=args.truth_samples, sets=args.sets, modes=args.modes,
                                     backends=args.backends, trade_samples=args.trade_samples,
                                     truth_trade_samples=args.truth_trade_samples)
-        if per_set != settings.per_set:
-            settings = dataclasses.replace(settings, per_set=per_set).validate()
+        trade_per_set = (cmp.QUALITIES[quality]["trade_per_set"] if args.trade_cases_per_set == QUALITY
+                         else args.trade_cases_per_set)
+        settings = dataclasses.replace(settings, per_set=per_set, trade_per_set=trade_per_set).validate()
         args.cases = plan.select_cases(settings, args.only)
     except cmp.SpecError as e:
         p.error(str(e))

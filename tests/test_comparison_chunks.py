@@ -1,7 +1,9 @@
 """The comparison set as chunks (issue 12): truth tasks and mode tasks run two at a time into one cache and
-one output folder, then a merge, give the same metrics.json as a single run -- up to the measured times."""
+one output folder, then a merge, give the same metrics.json as a single run -- up to the measured times
+(and float rounding: two processes render the same seed ~1e-7 apart)."""
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -14,6 +16,24 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCRIPT = os.path.join(REPO, "scripts", "comparison_set.py")
 ARGS = ["--ci", "--sets", "rough_coat,bumpy_base", "--modes", "ROUGH_COATING,PRINCIPLED_COAT",
         "--backend", "osl,native", "--no-committed-cache"]
+
+
+def _same(a, b, path="records"):
+    """Equal records; floats to 1e-4 relative: Cycles on the CPU renders the same seed to ~1e-7 apart in two
+    processes (its threads sum in another order), which the small differences of means amplify."""
+    if isinstance(a, float) or isinstance(b, float):
+        assert isinstance(a, (int, float)) and isinstance(b, (int, float)), path
+        assert math.isclose(a, b, rel_tol=1e-4, abs_tol=1e-6), (path, a, b)
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and sorted(a) == sorted(b), (path, sorted(a), sorted(b))
+        for k in a:
+            _same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list):
+        assert isinstance(b, list) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same(x, y, f"{path}[{i}]")
+    else:
+        assert a == b, (path, a, b)
 
 
 def _cmd(out, cache, *extra):
@@ -49,7 +69,7 @@ def test_01_chunks_run_in_parallel_then_merged_equal_a_single_run(tmp_path):
     b = json.loads((chunked / "metrics.json").read_text())
     assert not a["failures"] and not b["failures"]
     assert len(a["records"]) == 2 * (1 + 2 * 2)  # two cases: the truth, two modes on two backends
-    assert plan.without_timing(b["records"]) == plan.without_timing(a["records"])
+    _same(plan.without_timing(b["records"]), plan.without_timing(a["records"]))
     assert b["settings"] == a["settings"]
     # Each truth image was rendered once, by one of the two truth tasks; the mode tasks rendered none.
     rendered = [k for log in truth_logs for k in log.splitlines() if "GROUND_TRUTH" in k and "spp:" in k]
@@ -66,7 +86,7 @@ def test_01_chunks_run_in_parallel_then_merged_equal_a_single_run(tmp_path):
     assert {"report.md", "metrics.json", "trade.png", "rough_coat/rough_coat_sheet.png"} <= files
     assert not [f for f in files_b if ".part" in f]
     assert not [f for f in os.listdir(cache) if f.startswith(".") or ".part" in f]
-    assert os.listdir(tmp) == []
+    assert not [f for f in os.listdir(tmp) if f.startswith("lama_comparison_")]  # every scratch folder removed
     # A merge that meets a part made with other settings refuses it, by name.
     stale = subprocess.run(_cmd(chunked, cache, "--step", "merge", "--samples", "4"), capture_output=True,
                            text=True, timeout=600, cwd=REPO, env=env)

@@ -33,6 +33,7 @@ BAD = [
     (["--cases-per-set", "0"], "must be at least 1"),
     (["--cases-per-set", "-1"], "must be at least 1"),
     (["--cases-per-set", "two"], "a whole number or 'all'"),
+    (["--trade-cases-per-set", "0"], "must be at least 1"),
     (["--sets", ""], "--sets is empty"),
     (["--sets", ","], "--sets is empty"),
     (["--sets", "ior,nope"], "unknown set 'nope'"),
@@ -159,17 +160,18 @@ def test_05_sigterm_mid_render_removes_the_scratch_folder_at_once(tmp_path):
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     env = dict(os.environ, TMPDIR=str(tmp))
-    # A truth render of many samples: the signal arrives while Blender renders.
+    # The first truth render takes minutes (24^2 px, 2M spp): the signal arrives while Blender renders it.
+    # The scratch folder is made just before that render.
     cmd = [sys.executable, SCRIPT, "--ci", "--sets", "ior", "--modes", "ROUGH_COATING", "--backend", "osl",
-           "--truth-samples", "100000", "--out", str(tmp_path / "out"), "--cache-dir", str(tmp_path / "cache"),
-           "--no-committed-cache", "--no-trade"]
+           "--truth-samples", "2000000", "--out", str(tmp_path / "out"), "--cache-dir", str(tmp_path / "cache"),
+           "--no-committed-cache", "--no-trade", "--step", "truth"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=REPO)
     try:
         deadline = time.monotonic() + 120
-        while not _scratch_folders(tmp) or not list((tmp_path / "out").glob("*")):
+        while not _scratch_folders(tmp):
             assert time.monotonic() < deadline and proc.poll() is None, "the run never started rendering"
             time.sleep(0.2)
-        time.sleep(3.0)  # well inside the truth render (100000 spp)
+        time.sleep(3.0)  # inside the first truth render
         assert proc.poll() is None
         sent = time.monotonic()
         proc.send_signal(signal.SIGTERM)
@@ -182,7 +184,7 @@ def test_05_sigterm_mid_render_removes_the_scratch_folder_at_once(tmp_path):
     assert "stopped by signal SIGTERM" in out
     assert waited < 10, waited  # not after the render
     assert _scratch_folders(tmp) == []
-    assert not list((tmp_path / "cache").glob("*.exr"))  # nothing half-made taken for a truth
+    assert not (tmp_path / "cache").exists() or not os.listdir(tmp_path / "cache")  # nothing half-made cached
 
 
 @pytest.mark.bpy

@@ -34,6 +34,12 @@ def test_02_truth_tasks_are_case_by_seed_plus_the_curve():
         "bumpy_base.bumpy_gold_smooth_coat.seed0", "bumpy_base.bumpy_gold_smooth_coat.seed1",
         "bumpy_base.bumpy_gold_smooth_coat.trade"]
     assert tasks[0].samples(s) == (8,) and tasks[2].samples(s) == (2, 8)
+    first = settings(sets=("ior",), trade_per_set=1, trade_samples=(2,))  # preview: the first case of each set
+    tasks = plan.truth_tasks(first, plan.select_cases(first))
+    assert [t.name for t in tasks if t.seed == "trade"] == ["ior.ior_1.00.trade"] and len(tasks) == 2 * 5 + 1
+    cases = plan.select_cases(first)
+    assert first.draws_trade(cases[0]) and not first.draws_trade(cases[1])
+    assert cmp.settings_for("preview").trade_per_set == 1 and cmp.settings_for("final").trade_per_set is None
     no_curve = settings(sets=("rough_coat",), truth_trade_samples=())
     assert len(plan.truth_tasks(no_curve, plan.select_cases(no_curve))) == 2
     assert plan.mode_tasks(settings(modes=()), plan.select_cases(s)) == []
@@ -128,6 +134,8 @@ def test_10_farm_estimate_scales_measured_rates_to_the_final_quality():
     assert rows[4]["hours"] < rows[1]["hours"] / 3
     assert final["truth_samples"] == e["truth_samples"] == 8192
     assert plan.farm_estimate([mode], {"resolution": 24}) is None  # no truth measured
+    # Preview draws the truth's curve on the first case of each set only: 15 x 2 seeds + 5 curves.
+    assert plan.farm_estimate([gt, mode], {"resolution": 24}, target="preview")["truth_tasks"] == 35
 
 
 def test_11_settings_refuse_bad_values_with_the_range():

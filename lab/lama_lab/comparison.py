@@ -424,12 +424,14 @@ TRUTH_BACKEND = "osl"
 # EEVEE has its own counts: its samples are anti-aliasing and soft-shadow passes, converged in a
 # few (measured at 24^2: error 0.093 at 2, 0.092 at 8), and each costs ~1 s on a software OpenGL.
 QUALITIES = {
-    "ci": {"resolution": 24, "samples": 8, "truth_samples": 16, "per_set": 1,
+    "ci": {"resolution": 24, "samples": 8, "truth_samples": 16, "per_set": 1, "trade_per_set": None,
            "trade_samples": (2,), "truth_trade_samples": (4, 16), "eevee_samples": 2, "eevee_trade_samples": (1,)},
-    "preview": {"resolution": 64, "samples": 256, "truth_samples": 1024, "per_set": None,
+    # Preview draws the trade on the first case of each set (5 of 15): the curve is an average, and
+    # its renders would otherwise double the run.
+    "preview": {"resolution": 64, "samples": 256, "truth_samples": 1024, "per_set": None, "trade_per_set": 1,
                 "trade_samples": (16, 64), "truth_trade_samples": (64, 256, 1024),
                 "eevee_samples": 16, "eevee_trade_samples": (1, 4)},
-    "final": {"resolution": 128, "samples": 256, "truth_samples": 8192, "per_set": None,
+    "final": {"resolution": 128, "samples": 256, "truth_samples": 8192, "per_set": None, "trade_per_set": None,
               "trade_samples": (16, 64), "truth_trade_samples": (512, 2048, 8192),
               "eevee_samples": 64, "eevee_trade_samples": (4, 16)},
 }
@@ -465,6 +467,7 @@ class Settings:
     truth_trade_samples: tuple = ()
     eevee_samples: int = 16
     eevee_trade_samples: tuple = ()
+    trade_per_set: int | None = None  # cases per set that draw the trade (None: every case)
 
     def validate(self):
         if not isinstance(self.resolution, int) or not 8 <= self.resolution <= MAX_RESOLUTION:
@@ -483,6 +486,8 @@ class Settings:
                 raise SpecError(f"unknown mode {m!r}; choose from {', '.join(ALL_MODES)}")
         if self.per_set is not None and (not isinstance(self.per_set, int) or self.per_set < 1):
             raise SpecError(f"cases per set must be at least 1, got {self.per_set}")
+        if self.trade_per_set is not None and (not isinstance(self.trade_per_set, int) or self.trade_per_set < 1):
+            raise SpecError(f"trade cases per set must be at least 1, got {self.trade_per_set}")
         if len(set(self.truth_seeds)) != 2 or TRADE_SEED in self.truth_seeds:
             raise SpecError(f"the noise floor needs exactly two different truth seeds, other than {TRADE_SEED}")
         if self.modes and not self.backends:
@@ -501,6 +506,12 @@ class Settings:
             if len(set(counts)) != len(counts):
                 raise SpecError(f"{name}: a sample count is listed twice ({counts})")
         return self
+
+    def draws_trade(self, case):
+        """Whether ``case`` is rendered for the trade plot (its set's first ``trade_per_set`` cases)."""
+        if not (self.trade_samples or self.truth_trade_samples or self.eevee_trade_samples):
+            return False
+        return self.trade_per_set is None or case.name in [c.name for c in cases(case.set)[:self.trade_per_set]]
 
     def samples_for(self, backend):
         """Samples of a mode render on ``backend``."""

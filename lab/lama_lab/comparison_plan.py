@@ -34,7 +34,7 @@ PART_FORMAT = "lama-comparison-part"
 # Fields of a record that measure time or say where it came from: they differ between
 # runs of the same settings (everything else is deterministic: fixed seeds, CPU renders).
 TIMING_FIELDS = ("seconds", "seconds_overhead", "seconds_per_sample", "cached", "truth_seconds_per_sample",
-                 "seconds_per_sample_bound")
+                 "seconds_per_sample_bound", "gpu")
 
 
 class TruthTask:
@@ -89,7 +89,7 @@ def truth_tasks(settings, cases):
     out = []
     for case in cases:
         out += [TruthTask(case, seed) for seed in settings.truth_seeds]
-        if settings.truth_trade_samples:
+        if settings.truth_trade_samples and settings.draws_trade(case):
             out.append(TruthTask(case, "trade"))
     return out
 
@@ -205,13 +205,14 @@ def _rates(records, resolution, mode):
     return out
 
 
-def target_counts(quality, backend):
+def target_counts(quality, backend, trade=True):
     """Sample counts of the renders a mode task makes per mode on ``backend`` at ``quality`` (a
-    QUALITIES entry): the trade points (or one warm-up render), the main render, the 1-sample timing."""
+    QUALITIES entry): the trade points (without ``trade``, or none: one warm-up render), the main
+    render, the 1-sample timing."""
     eevee = backend == "eevee"
     main = quality["eevee_samples" if eevee else "samples"]
-    small = [n for n in quality["eevee_trade_samples" if eevee else "trade_samples"] if n != main] or [1]
-    return small + [main, 1]
+    small = [n for n in quality["eevee_trade_samples" if eevee else "trade_samples"] if n != main] if trade else []
+    return (small or [1]) + [main, 1]
 
 
 def farm_estimate(records, settings, target="final", machines=(1, 4, 15, 45)):
@@ -230,18 +231,19 @@ def farm_estimate(records, settings, target="final", machines=(1, 4, 15, 45)):
     truth = _rates(records, settings["resolution"], cmp.GROUND_TRUTH)
     if not truth:
         return None
+    every = [(c.set, c.name) for c in cmp.all_cases()]
+    n_trade = t.get("trade_per_set")
+    drawn = {(c.set, c.name) for s in cmp.SETS for c in (cmp.cases(s) if n_trade is None else cmp.cases(s)[:n_trade])}
+    # Per case: the truth's seed tasks and its curve task (if the target draws it), as measured.
     truth_cost, mode_cost = {}, {}
     for key, entries in truth.items():
         rate, overhead = entries[0]
-        seeds = [overhead + rate * t["truth_samples"] * px] * len(cmp.TRUTH_SEEDS)
-        trade = [overhead * (1 + len(t["truth_trade_samples"])) + rate * px * (1 + sum(t["truth_trade_samples"]))]
-        truth_cost[key] = seeds + trade
+        truth_cost[key] = [overhead + rate * t["truth_samples"] * px] * len(cmp.TRUTH_SEEDS)
+        truth_cost[key].append(overhead * (1 + len(t["truth_trade_samples"]))
+                               + rate * px * (1 + sum(t["truth_trade_samples"])))
     for r in records:
         if r.get("mode") in cmp.ALL_MODES and r.get("seconds_per_sample") is not None:
-            counts = target_counts(t, r.get("backend", cmp.TRUTH_BACKEND))
-            mode_cost[(r["set"], r["case"])] = mode_cost.get((r["set"], r["case"]), 0.0) + (
-                (r.get("seconds_overhead") or 0.0) * len(counts) + r["seconds_per_sample"] / run_px * px * sum(counts))
-    every = [(c.set, c.name) for c in cmp.all_cases()]
+            mode_cost.setdefault((r["set"], r["case"]), []).append(r)
 
     def fill(cost, zero):
         out = {}
@@ -258,9 +260,19 @@ def farm_estimate(records, settings, target="final", machines=(1, 4, 15, 45)):
                 out[key] = sum(same) / len(same)
         return out
 
+    def mode_task(recs, trade):
+        total = 0.0
+        for r in recs:
+            counts = target_counts(t, r.get("backend", cmp.TRUTH_BACKEND), trade)
+            total += ((r.get("seconds_overhead") or 0.0) * len(counts)
+                      + r["seconds_per_sample"] / run_px * px * sum(counts))
+        return total
+
     truth_all = fill(truth_cost, [])
-    mode_all = fill(mode_cost, 0.0) if mode_cost else {}
-    truth_tasks = [d for v in truth_all.values() for d in v]
+    truth_tasks = [d for key, v in truth_all.items() for d in (v if key in drawn else v[:-1])]
+    with_trade = {k: mode_task(v, True) for k, v in mode_cost.items()}
+    without = {k: mode_task(v, False) for k, v in mode_cost.items()}
+    mode_all = {k: (fill(with_trade, 0.0) if k in drawn else fill(without, 0.0))[k] for k in every} if mode_cost else {}
     mode_tasks = [v for v in mode_all.values() if v > 0]
     rows = []
     for n in machines:

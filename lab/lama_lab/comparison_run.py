@@ -172,7 +172,7 @@ def _truth(stage, case, settings, cache, cdir, with_flip):
                  for seed in settings.truth_seeds]
         try:
             trade_found = [(n, *_cached_truth(stage, case, settings, cache, cmp.TRADE_SEED, n))
-                           for n in sorted(settings.truth_trade_samples)]
+                           for n in sorted(settings.truth_trade_samples if settings.draws_trade(case) else ())]
         except ComparisonError as e:  # the truth is complete without its curve: the modes still compare
             trade_found, trade_error = [], e
     finally:
@@ -242,7 +242,8 @@ def run_case(stage, case, settings, cache, out_dir, log, done=None, with_flip=Tr
             continue
         for backend in settings.backends:
             seconds = 0.0
-            samples, counts = settings.samples_for(backend), settings.trade_counts(backend)
+            samples = settings.samples_for(backend)
+            counts = settings.trade_counts(backend) if settings.draws_trade(case) else ()
             try:
                 stem = os.path.join(cdir, f"{mode}.{backend}")
                 scratch = os.path.join(scratch_dir(), "trade.exr")
@@ -266,6 +267,8 @@ def run_case(stage, case, settings, cache, out_dir, log, done=None, with_flip=Tr
                            seconds_overhead=seconds_1, seconds_per_sample=sps)
                 if bound:
                     rec["seconds_per_sample_bound"] = True
+                if backend == "eevee":
+                    rec["gpu"] = gpu_platform()
                 if truth is None:
                     raise ComparisonError("no ground truth to compare with (see its failure)")
                 if np.array_equal(img[..., :3], truth[..., :3].astype(np.float32)):
@@ -286,6 +289,18 @@ def run_case(stage, case, settings, cache, out_dir, log, done=None, with_flip=Tr
     return {"format": plan.PART_FORMAT, "step": "modes", "case": case.key, "settings": settings.to_dict(),
             "blender": bpy.app.version_string, "records": records, "failures": failures,
             "seconds": time.perf_counter() - t0}
+
+
+def gpu_platform():
+    """The OpenGL/Vulkan device EEVEE rendered on, e.g. "llvmpipe (LLVM 15.0.6, 256 bits), Mesa/X.org,
+    SOFTWARE" (known only after an EEVEE render in background mode), or None."""
+    try:
+        import gpu
+
+        p = gpu.platform
+        return f"{p.renderer_get()}, {p.vendor_get()}, {p.device_type_get()}"
+    except Exception:  # noqa: BLE001 - informative only
+        return None
 
 
 def _record(case, mode, settings, backend):
@@ -391,6 +406,10 @@ def merge(out_dir, settings, cases, log=print, seconds=None, stage_blend=None):
     blenders = sorted({p.get("blender") for p in parts if p.get("blender")})
     if len(blenders) > 1:
         notes.append(f"the parts were rendered by different Blender versions ({', '.join(blenders)})")
+    gpus = sorted({r["gpu"] for r in result.records if r.get("gpu")})
+    if any(g.endswith("SOFTWARE") for g in gpus):
+        notes.append(f"EEVEE rendered on a software OpenGL ({'; '.join(gpus)}): its images are EEVEE's, its "
+                     "times per sample are not a GPU's.")
     compared = [r for r in result.records if r.get("mode") in cmp.ALL_MODES and r.get("rmse") is not None]
     if compared and any(r.get("flip") is None for r in compared):
         notes.append(FLIP_MISSING if all(r.get("flip") is None for r in compared) else
@@ -556,12 +575,13 @@ def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_
                 except Exception:  # noqa: BLE001 - only the estimate depends on it; the task reports the error
                     found = [False] * len(task.samples(settings))
                 jobs += [("truth", 0 if hit else n * px) for hit, n in zip(found, task.samples(settings), strict=True)]
-            def work(b):
+            def work(b, case):
                 n = settings.samples_for(b)
-                return (n + 1 + (sum(c for c in settings.trade_counts(b) if c != n) or 1)) * px
+                trade = settings.trade_counts(b) if settings.draws_trade(case) else ()
+                return (n + 1 + (sum(c for c in trade if c != n) or 1)) * px
 
-            for _ in modes:
-                jobs += [(b, work(b)) for _m in settings.modes for b in settings.backends]
+            for case in modes:
+                jobs += [(b, work(b, case)) for _m in settings.modes for b in settings.backends]
             progress = cmp.Progress(jobs, log)
             state = {"job": 0}
 
