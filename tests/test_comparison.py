@@ -204,6 +204,12 @@ def test_11_progress_estimates_remaining_time():
     assert p.rate("eevee") == p.PRIOR["eevee"] and p.rate("native") == p.PRIOR["mode"]  # priors until measured
     assert "[3/5]" in lines[-1]
     assert p.remaining(3) == pytest.approx(2 * p.OVERHEAD + p.PRIOR["eevee"] * 10 + 0.1 * 25)
+    # A job of several render calls pays the fixed cost of each; its measured total, not its main render,
+    # teaches the rate.
+    q = cmp.Progress([("native", 10, 3), ("native", 10, 3)], lines.append)
+    assert q.remaining(1) == pytest.approx(3 * q.OVERHEAD + q.PRIOR["mode"] * 10)
+    q.finish(0, 1.0, "native", total=3 * q.OVERHEAD + 2.0)
+    assert q.rate("native") == pytest.approx(0.2) and "native: 1.0 s" in lines[-1]
 
 
 @pytest.mark.unit

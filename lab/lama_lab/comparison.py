@@ -554,19 +554,20 @@ def truth_key(description):
 class Progress:
     """Per-render progress line with elapsed time and a remaining estimate.
 
-    Each job is ``(kind, work)``: estimated as OVERHEAD + rate(kind) x work, work being
-    samples x pixels, with one rate per kind ("truth", or a backend: "osl", "native",
-    "eevee"), each the measured mean so far (a prior until the first of its kind
-    finishes). Cached truths are jobs of zero work and cost nothing. Measured here
-    (2 shared cores, OSL): a render call costs 1-2 s before its first sample (sync,
-    OSL compile), a 64^2 truth sample 0.013-0.035 s.
+    Each job is ``(kind, work)`` or ``(kind, work, calls)``: estimated as calls x OVERHEAD +
+    rate(kind) x work, work being samples x pixels and calls its render calls (default 1),
+    with one rate per kind ("truth", or a backend: "osl", "native", "eevee"), each the
+    measured mean so far (a prior until the first of its kind finishes). Cached truths are
+    jobs of zero work and cost nothing. Measured here (2 shared cores, OSL): a render call
+    costs 1-2 s before its first sample (sync, OSL compile), a 64^2 truth sample
+    0.013-0.035 s; EEVEE on a software OpenGL ~4 s per call and ~1 s per 64^2 sample.
     """
 
     OVERHEAD = 1.5
     PRIOR = {"truth": 0.035 / (64 * 64), "mode": 0.004 / (64 * 64), "eevee": 1.0 / (64 * 64)}
 
     def __init__(self, jobs, log):
-        self.jobs = list(jobs)  # list of (kind, samples*pixels)
+        self.jobs = [tuple(j) + (1,) * (3 - len(j)) for j in jobs]  # (kind, samples*pixels, calls)
         self.log = log
         self.done = 0
         self.start = time.perf_counter()
@@ -578,13 +579,15 @@ class Progress:
 
     def remaining(self, start):
         """Estimated seconds of jobs[start:]."""
-        return sum(self.OVERHEAD + self.rate(k) * w for k, w in self.jobs[start:] if w > 0)
+        return sum(c * self.OVERHEAD + self.rate(k) * w for k, w, c in self.jobs[start:] if w > 0)
 
-    def finish(self, index, seconds, label, counted=True):
-        kind, work = self.jobs[index]
-        if counted and seconds > 0 and work > 0:
+    def finish(self, index, seconds, label, counted=True, total=None):
+        """Job ``index`` is done; ``seconds`` is shown, ``total`` (default: ``seconds``) is what it took."""
+        kind, work, calls = self.jobs[index]
+        total = seconds if total is None else total
+        if counted and total > 0 and work > 0:
             spent = self.spent.setdefault(kind, [0.0, 0.0])
-            spent[0] += max(0.0, seconds - self.OVERHEAD)
+            spent[0] += max(0.0, total - calls * self.OVERHEAD)
             spent[1] += work
         self.done += 1
         elapsed = time.perf_counter() - self.start

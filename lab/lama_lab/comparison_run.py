@@ -241,7 +241,7 @@ def run_case(stage, case, settings, cache, out_dir, log, done=None, with_flip=Tr
             clear_materials(stage)
             continue
         for backend in settings.backends:
-            seconds = 0.0
+            seconds, t_job = 0.0, time.perf_counter()
             samples = settings.samples_for(backend)
             counts = settings.trade_counts(backend) if settings.draws_trade(case) else ()
             try:
@@ -284,7 +284,8 @@ def run_case(stage, case, settings, cache, out_dir, log, done=None, with_flip=Tr
             except Exception as e:  # noqa: BLE001 - a failed render is reported and the run continues
                 failures.append(_failure(case, mode, e, log, backend=backend))
             if done:
-                done(seconds, backend, f"{case.key} {mode} {cmp.BACKEND_LABELS[backend]}")
+                done(seconds, backend, f"{case.key} {mode} {cmp.BACKEND_LABELS[backend]}",
+                     total=time.perf_counter() - t_job)
         clear_materials(stage)
     return {"format": plan.PART_FORMAT, "step": "modes", "case": case.key, "settings": settings.to_dict(),
             "blender": bpy.app.version_string, "records": records, "failures": failures,
@@ -577,17 +578,17 @@ def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_
                 jobs += [("truth", 0 if hit else n * px) for hit, n in zip(found, task.samples(settings), strict=True)]
             def work(b, case):
                 n = settings.samples_for(b)
-                trade = settings.trade_counts(b) if settings.draws_trade(case) else ()
-                return (n + 1 + (sum(c for c in trade if c != n) or 1)) * px
+                small = [c for c in (settings.trade_counts(b) if settings.draws_trade(case) else ()) if c != n] or [1]
+                return b, (n + 1 + sum(small)) * px, len(small) + 2  # the trade points or a warm-up, main, 1 spp
 
             for case in modes:
-                jobs += [(b, work(b, case)) for _m in settings.modes for b in settings.backends]
+                jobs += [work(b, case) for _m in settings.modes for b in settings.backends]
             progress = cmp.Progress(jobs, log)
             state = {"job": 0}
 
-            def done(seconds, kind_or_cached, label):
+            def done(seconds, kind_or_cached, label, total=None):
                 counted = kind_or_cached is not True
-                progress.finish(state["job"], seconds, label, counted=counted and seconds > 0)
+                progress.finish(state["job"], seconds, label, counted=counted and seconds > 0, total=total)
                 state["job"] += 1
 
             for task in truths:
