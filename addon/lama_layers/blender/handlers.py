@@ -19,11 +19,17 @@ def _load_post(*_args):
     upgrade_groups()
 
 
+_reported = []  # the last report printed: a script rendering frame after frame says it once
+
+
 @bpy.app.handlers.persistent
 def _render_init(scene, *_args):
-    # One line per render job (not per frame): a farm log says what rendered the Lama materials.
-    for line in engine.report(scene):
-        print(line, flush=True)
+    # A farm log says what rendered the Lama materials: once, and again whenever that changes.
+    lines = list(engine.report(scene))
+    if lines != _reported:
+        _reported[:] = lines
+        for line in lines:
+            print(line, flush=True)
 
 
 def register():
