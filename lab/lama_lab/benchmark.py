@@ -10,7 +10,8 @@ Principled BSDF coat under SVM. The machine is shared and noisy: trust ratios.
 
 Variants: the Principled coat (SVM, OSL); each Lama mode in its exact OSL
 implementation (Cycles OSL) and its native one (Cycles SVM); a three-level
-stack in both; and the Lama materials under OSL with their native branch cut
+stack in both; a coat over a diffuse base in Fresnel Blend and in Smooth Coating (what Auto
+chooses between there); and the Lama materials under OSL with their native branch cut
 out (what the exact branch alone costs, to measure what carrying the native
 branch costs OSL).
 """
@@ -30,8 +31,11 @@ COAT = specs.Dielectric(ior=1.5, roughness=0.1, absorption_color=(0.9, 0.7, 0.9)
 MODES = ("FRESNEL_BLEND", "ROUGH_COATING", "SMOOTH_COATING", "AUTO")
 
 
-def lama(mode):
-    return specs.Layer(top=COAT, base=GOLD, mode=mode, top_thickness=0.5)
+PLASTIC = specs.Diffuse(color=(0.8, 0.2, 0.1))
+
+
+def lama(mode, base=GOLD):
+    return specs.Layer(top=COAT, base=base, mode=mode, top_thickness=0.5)
 
 
 def stack():
@@ -86,6 +90,10 @@ def variants():
         out[f"{mode}_NATIVE"] = (lambda mode=mode: api.build_material(mode, lama(mode)), "svm")
     out["STACK_OSL"] = (lambda: api.build_material("stack", stack()), "osl")
     out["STACK_NATIVE"] = (lambda: api.build_material("stack", stack()), "svm")
+    for mode in ("FRESNEL_BLEND", "SMOOTH_COATING"):  # over a diffuse base: what Auto chooses between
+        for suffix, backend in (("OSL", "osl"), ("NATIVE", "svm")):
+            out[f"DIFFUSE_BASE_{mode}_{suffix}"] = (lambda mode=mode: api.build_material(mode, lama(mode, PLASTIC)),
+                                                    backend)
     for mode in ("FRESNEL_BLEND", "ROUGH_COATING"):
         out[f"{mode}_OSL_ONLY"] = (lambda mode=mode: osl_only(api.build_material(mode, lama(mode))), "osl")
     return out
@@ -127,6 +135,12 @@ def summarize(per_sample):
         with_native, alone = per_sample.get(f"{mode}_OSL"), per_sample.get(f"{mode}_OSL_ONLY")
         if with_native and alone:
             ratios[f"{mode}_osl_with_native_over_osl_alone"] = statistics.median(with_native) / statistics.median(alone)
+    for suffix in ("OSL", "NATIVE"):
+        fb = per_sample.get(f"DIFFUSE_BASE_FRESNEL_BLEND_{suffix}")
+        sc = per_sample.get(f"DIFFUSE_BASE_SMOOTH_COATING_{suffix}")
+        if fb and sc:
+            ratios[f"diffuse_base_coating_over_fresnel_blend_{suffix.lower()}"] = (statistics.median(sc) /
+                                                                                  statistics.median(fb))
     if "STACK_OSL" in per_sample and "ROUGH_COATING_OSL" in per_sample:
         ratios["stack_over_one_level_osl"] = (statistics.median(per_sample["STACK_OSL"]) /
                                               statistics.median(per_sample["ROUGH_COATING_OSL"]))

@@ -70,6 +70,8 @@ def draw_node_info(layout, node, scene):
         label = nd.LAYER.input("mode").item(mode).label
         if node.inputs["Mode"].default_value == "Auto":
             col.label(text=f"Auto: {label}" + (f" ({reason})" if reason else ""))
+            if mode == "FRESNEL_BLEND":
+                col.label(text="It ignores the coat's absorption and IOR: Smooth Coating models them", icon="INFO")
         missing = [s for s in ("Top", "Base") if not node.inputs[s].is_linked]
         if missing:
             col.label(text=f"Connect a Lama output to {' and '.join(missing)}", icon="ERROR")

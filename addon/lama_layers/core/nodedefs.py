@@ -93,7 +93,8 @@ FRESNEL_MODES = (
 )
 
 MODES = (
-    Item("AUTO", "Auto", "Lama's rule: Fresnel Blend over a diffuse base, Rough Coating otherwise"),
+    Item("AUTO", "Auto", "Lama's rule: Fresnel Blend over a diffuse base (fastest; ignores the coat's absorption "
+         "and IOR), Rough Coating otherwise"),
     Item("FRESNEL_BLEND", "Fresnel Blend",
          "Weighted addition: the base is weighted by the top's transmission (1 - its albedo at the view angle)"),
     Item("ROUGH_COATING", "Rough Coating",
