@@ -141,7 +141,7 @@ void lama_diffuse_exchange(float eta, color absorption_color, float x, output co
 }
 
 // Cosine-weighted hemispherical average of the dielectric Fresnel reflectance, eta >= 1
-// (Kulla & Conty 2017's fit; within 0.002 of the integral over 1-3). It is also the average
+// (Kulla & Conty 2017's fit; within 0.007 of the integral over 1-3). It is also the average
 // reflectance inside the escape cone seen from below: the cone maps onto the whole hemisphere.
 float lama_fresnel_average(float eta)
 {

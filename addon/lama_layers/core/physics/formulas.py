@@ -156,7 +156,7 @@ ESCAPE_TRAP = 0.048
 @formula
 def fresnel_average(o, eta: FLOAT) -> FLOAT:
     """Cosine-weighted hemispherical average of the dielectric Fresnel reflectance, eta >= 1
-    (Kulla & Conty 2017's fit; within 0.002 of the integral over 1-3). It is also the average
+    (Kulla & Conty 2017's fit; within 0.007 of the integral over 1-3). It is also the average
     reflectance inside the escape cone seen from below: the cone maps onto the whole hemisphere."""
     e = o.max(eta, 1.0)
     return (e - 1.0) / (4.08567 + 1.00071 * e)
