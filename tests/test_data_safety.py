@@ -171,7 +171,7 @@ class _Layout:
 @pytest.mark.bpy
 def test_06_the_sidebar_says_what_renders_and_what_is_missing(blender, scene):
     from lama_layers import api
-    from lama_layers.blender import engine, ui
+    from lama_layers.blender import ui
 
     mat = api.build_material("m", specs.Layer(top=specs.Dielectric(), base=specs.Diffuse()))
     layer = _layer(mat)
@@ -180,6 +180,7 @@ def test_06_the_sidebar_says_what_renders_and_what_is_missing(blender, scene):
     layout = _Layout()
     ui.draw_node_info(layout, layer, scene)
     assert any("exact OSL" in t for t in layout.labels) and "Auto: Fresnel Blend (the base is diffuse)" in layout.labels
+    assert any("ignores the coat's absorption" in t for t in layout.labels)  # and what to pick instead
     scene.cycles.shading_system = False
     layout = _Layout()
     ui.draw_node_info(layout, layer, scene)
@@ -194,11 +195,15 @@ def test_06_the_sidebar_says_what_renders_and_what_is_missing(blender, scene):
 def test_07_a_render_reports_its_implementation_once_without_false_gpu_warnings(blender, tmp_path, capfd):
     from lama_lab import probe, render
     from lama_layers import api
+    from lama_layers.blender import handlers
 
     scene = blender.context.scene
     mat = api.build_material("reported", SPEC)
     probe.build(scene, mat, resolution=8, samples=1, backend="svm")
+    handlers._reported.clear()  # what earlier tests rendered
+    capfd.readouterr()
     render.render_exr(scene, str(tmp_path / "r.exr"))
+    render.render_exr(scene, str(tmp_path / "r2.exr"))  # frame after frame: said once
     out = capfd.readouterr().out
     assert out.count("Lama Layers:") == 1 and "native implementation" in out and "reported" in out
     # a GPU device type chosen but no GPU present: Cycles renders on the CPU, with OSL -- no warning

@@ -121,20 +121,3 @@ def test_04_usd_export_with_materialx_runs(blender, scene, tmp_path):
     for node in ("ND_conductor_bsdf", "ND_dielectric_bsdf", "ND_mix_bsdf"):
         assert node in text, node
 
-
-def test_05_the_render_report_is_printed_once_per_change(scene, tmp_exr, capfd):
-    """A script rendering frame after frame prints what renders the Lama materials once, and again when
-    the implementation changes (a farm log stays readable)."""
-    from lama_layers import api
-    from lama_layers.blender import handlers
-
-    mat = api.build_material("reported", GOLD)
-    handlers._reported.clear()  # what earlier tests rendered
-    capfd.readouterr()
-    for _ in range(2):
-        _render(scene, tmp_exr, mat, "osl", resolution=8, samples=1)
-    osl_lines = [line for line in capfd.readouterr().out.splitlines() if line.startswith("Lama Layers:")]
-    assert len(osl_lines) == 1 and "Open Shading Language" in osl_lines[0], osl_lines
-    _render(scene, tmp_exr, mat, "svm", resolution=8, samples=1)
-    svm_lines = [line for line in capfd.readouterr().out.splitlines() if line.startswith("Lama Layers:")]
-    assert len(svm_lines) == 1 and "native" in svm_lines[0], svm_lines
