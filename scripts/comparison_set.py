@@ -235,7 +235,8 @@ def main(argv):
     stage_blend = STAGE_BLEND if args.write_stage else os.path.join(out, "comparison_stage.blend")
     result = comparison.run(out, settings, cache_dir=cache_dir, read_cache_dirs=read_dirs, log=log,
                             stage_blend=stage_blend, step=args.step, only=args.only, chunk=args.chunk)
-    print(f"done in {result.seconds / 60:.1f} min: {result.tasks} task(s), {len(result.records)} record(s), "
+    took = "merged parts of tasks that took" if args.step == "merge" else "done in"
+    print(f"{took} {result.seconds / 60:.1f} min: {result.tasks} task(s), {len(result.records)} record(s), "
           f"{len(result.failures)} failed")
     if args.step in ("all", "merge"):
         for name, path in result.sheets.items():

@@ -91,3 +91,21 @@ def test_01_chunks_run_in_parallel_then_merged_equal_a_single_run(tmp_path):
     stale = subprocess.run(_cmd(chunked, cache, "--step", "merge", "--samples", "4"), capture_output=True,
                            text=True, timeout=600, cwd=REPO, env=env)
     assert stale.returncode == 1 and "made with other settings (samples" in stale.stdout, stale.stdout[-2000:]
+
+
+@pytest.mark.render
+def test_02_a_truth_whose_materials_changed_after_its_task_is_named_not_reused(blender, tmp_path, monkeypatch):
+    """The add-on edited between the truth and the mode step (the working tree of a running job): the mode
+    step does not find the truth under its new key and says why, instead of comparing with a stale one."""
+    from lama_lab import comparison as cmp
+    from lama_lab import comparison_run as run
+
+    settings = cmp.Settings(resolution=16, samples=2, truth_samples=2, sets=("bumpy_base",), modes=("ROUGH_COATING",))
+    out, cache = str(tmp_path / "out"), str(tmp_path / "cache")
+    assert run.run(out, settings, cache_dir=cache, step="truth", log=lambda m: None).ok
+    real = run.truth_description
+    monkeypatch.setattr(run, "truth_description", lambda *a, **k: dict(real(*a, **k), materials="changed"))
+    result = run.run(out, settings, cache_dir=cache, step="modes", log=lambda m: None)
+    (truth,) = [f for f in result.failures if f["mode"] == cmp.GROUND_TRUTH]
+    assert "its truth task (bumpy_base.bumpy_gold_smooth_coat.seed0) rendered it under another key" in truth["error"]
+    assert [f["mode"] for f in result.failures] == [cmp.GROUND_TRUTH, "ROUGH_COATING"]

@@ -106,7 +106,7 @@ def test_08_lpt_makespan():
 
 def test_09_target_counts_per_backend():
     final = cmp.QUALITIES["final"]
-    assert plan.target_counts(final, "osl") == [16, 64, 256, 1]
+    assert plan.target_counts(final, "osl") == [4, 16, 64, 256, 1]
     assert plan.target_counts(final, "eevee") == [4, 16, 64, 1]
     no_trade = dict(final, trade_samples=())
     assert plan.target_counts(no_trade, "native") == [1, 256, 1]  # a warm-up render instead
@@ -124,9 +124,9 @@ def test_10_farm_estimate_scales_measured_rates_to_the_final_quality():
     seed = 0.5 + 1e-6 * 128 * 128 * 8192
     assert e["cases"] == 15 and e["cases_measured"] == 1 and e["truth_tasks"] == 45 and e["mode_tasks"] == 15
     # The unmeasured cases take the measured one's times (the only one, of its set or not).
-    trade = 0.5 * 4 + 1e-6 * 128 * 128 * (1 + 512 + 2048 + 8192)  # a warm-up render and the curve's three
+    trade = 0.5 * 7 + 1e-6 * 128 * 128 * (1 + 8 + 32 + 128 + 512 + 2048 + 8192)  # a warm-up and the curve's six
     assert e["truth_cpu_hours"] * 3600 == pytest.approx(15 * (2 * seed + trade), rel=1e-9)
-    per_mode = 1.0 * 4 + 2e-7 * 128 * 128 * (16 + 64 + 256 + 1)
+    per_mode = 1.0 * 5 + 2e-7 * 128 * 128 * (4 + 16 + 64 + 256 + 1)
     assert e["mode_cpu_hours"] * 3600 == pytest.approx(15 * per_mode, rel=1e-9)
     rows = {r["machines"]: r for r in e["rows"]}
     assert rows[1]["hours"] == pytest.approx(e["truth_cpu_hours"] + e["mode_cpu_hours"])
@@ -157,7 +157,7 @@ def test_11_settings_refuse_bad_values_with_the_range():
         settings(resolution=4)
     with pytest.raises(SpecError, match="trade samples: 8 is out of range"):
         settings(trade_samples=(8,), samples=4)
-    assert cmp.settings_for("preview", samples=32).trade_samples == (16,)  # the preset's counts below 32
+    assert cmp.settings_for("preview", samples=32).trade_samples == (4, 16)  # the preset's counts below 32
     ci = cmp.settings_for("ci")
     assert ci.trade_counts("osl") == (2, 8) and ci.trade_counts("eevee") == (1, 2)
     assert settings().trade_counts("osl") == ()

@@ -429,10 +429,10 @@ QUALITIES = {
     # Preview draws the trade on the first case of each set (5 of 15): the curve is an average, and
     # its renders would otherwise double the run.
     "preview": {"resolution": 64, "samples": 256, "truth_samples": 1024, "per_set": None, "trade_per_set": 1,
-                "trade_samples": (16, 64), "truth_trade_samples": (64, 256, 1024),
+                "trade_samples": (4, 16, 64), "truth_trade_samples": (4, 16, 64, 256, 1024),
                 "eevee_samples": 16, "eevee_trade_samples": (1, 4)},
     "final": {"resolution": 128, "samples": 256, "truth_samples": 8192, "per_set": None, "trade_per_set": None,
-              "trade_samples": (16, 64), "truth_trade_samples": (512, 2048, 8192),
+              "trade_samples": (4, 16, 64), "truth_trade_samples": (8, 32, 128, 512, 2048, 8192),
               "eevee_samples": 64, "eevee_trade_samples": (4, 16)},
 }
 TRUTH_SEEDS = (0, 1)

@@ -175,7 +175,7 @@ def farm_text(estimate, measured_on):
 
 
 def report_markdown(records, failures, settings, sheets, total_seconds, blender_version="", notes=(),
-                    plot=None, farm=None, measured_on="this machine"):
+                    plot=None, farm=None, measured_on="this machine", seconds_are_tasks=False):
     """The run's Markdown report: summary per mode and backend, backends against OSL, the trade,
     the truth's noise, findings, per-set tables, failures, the farm estimate.
 
@@ -189,7 +189,8 @@ def report_markdown(records, failures, settings, sheets, total_seconds, blender_
                  f"{settings.get('samples')} spp per mode, truth {settings.get('truth_samples')} spp × "
                  f"{len(settings.get('truth_seeds', ()))} seeds (Cycles OSL); backends "
                  f"{', '.join(BACKEND_LABELS.get(b, b) for b in backends)}; Blender {blender_version}; "
-                 f"run took {total_seconds / 60:.1f} min.")
+                 + (f"its tasks took {total_seconds / 60:.1f} min in all." if seconds_are_tasks else
+                    f"run took {total_seconds / 60:.1f} min."))
     lines.append("")
     for n in notes:
         lines += [f"**Note:** {n}", ""]

@@ -134,10 +134,17 @@ def run_truth_task(stage, task, settings, cache, log, done=None):
 # -- the mode step: one case ----------------------------------------------------------------
 
 
-def _cached_truth(stage, case, settings, cache, seed, samples):
+def _cached_truth(stage, case, settings, cache, seed, samples, out_dir=None):
     key, _ = truth_key_for(stage, case, settings, seed, samples)
     hit = cache.lookup(key)
     if hit is None:
+        task = plan.TruthTask(case, "trade" if seed == cmp.TRADE_SEED else seed)
+        part = read_json(plan.truth_part_path(out_dir, task)) if out_dir else None
+        if part is not None and part.get("settings") == settings.to_dict() and key not in part.get("keys", ()):
+            raise ComparisonError(
+                f"no cached ground truth for seed {seed} at {samples} spp (key {key}): its truth task "
+                f"({task.name}) rendered it under another key, so the truth's materials changed since -- was "
+                "the add-on edited while this ran? Rerun the truth step")
         raise ComparisonError(f"no cached ground truth for seed {seed} at {samples} spp (key {key}): run the "
                               "truth step first, with the same settings and --cache-dir")
     return key, hit[0], hit[1]
@@ -160,7 +167,7 @@ def _truth_rate(trade):
     return max(0.0, t1 - t0) / (n1 - n0) if n1 > n0 else None
 
 
-def _truth(stage, case, settings, cache, cdir, with_flip):
+def _truth(stage, case, settings, cache, cdir, with_flip, out_dir=None):
     """The case's truth from the cache: (truth image, floor, mask, GT record, error of its curve or None)."""
     n_shells = len(case.truth().shells)
     mask = stage.mask(n_shells, settings.resolution)
@@ -168,10 +175,10 @@ def _truth(stage, case, settings, cache, cdir, with_flip):
     setup_truth(stage, case)
     trade_error = None
     try:
-        found = [_cached_truth(stage, case, settings, cache, seed, settings.truth_samples)
+        found = [_cached_truth(stage, case, settings, cache, seed, settings.truth_samples, out_dir)
                  for seed in settings.truth_seeds]
         try:
-            trade_found = [(n, *_cached_truth(stage, case, settings, cache, cmp.TRADE_SEED, n))
+            trade_found = [(n, *_cached_truth(stage, case, settings, cache, cmp.TRADE_SEED, n, out_dir))
                            for n in sorted(settings.truth_trade_samples if settings.draws_trade(case) else ())]
         except ComparisonError as e:  # the truth is complete without its curve: the modes still compare
             trade_found, trade_error = [], e
@@ -221,7 +228,7 @@ def run_case(stage, case, settings, cache, out_dir, log, done=None, with_flip=Tr
     floor = {}
     log(case.key)
     try:
-        truth, floor, mask, rec, trade_error = _truth(stage, case, settings, cache, cdir, with_flip)
+        truth, floor, mask, rec, trade_error = _truth(stage, case, settings, cache, cdir, with_flip, out_dir)
         records.append(rec)
         if trade_error is not None:
             try:
@@ -456,7 +463,7 @@ def merge(out_dir, settings, cases, log=print, seconds=None, stage_blend=None):
     write_json(doc, os.path.join(out_dir, "metrics.json"))
     rel = {k: os.path.relpath(v, out_dir) for k, v in result.sheets.items()}
     text = report.report_markdown(result.records, result.failures, settings.to_dict(), rel, result.seconds,
-                                  bpy.app.version_string, notes=notes,
+                                  bpy.app.version_string, notes=notes, seconds_are_tasks=seconds is None,
                                   plot=os.path.relpath(result.plot, out_dir) if result.plot else None, farm=farm,
                                   measured_on=f"Blender {bpy.app.version_string}, {os.cpu_count()} cores")
     tmp = os.path.join(out_dir, f".report.{os.getpid()}.md")

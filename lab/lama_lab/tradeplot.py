@@ -69,7 +69,8 @@ def curves(records):
 
 
 def truth_crossing(truth, error):
-    """(seconds, extrapolated) at which the truth's curve reaches ``error`` (log-log interpolation)."""
+    """(seconds, extrapolated) at which the truth's curve reaches ``error`` (log-log interpolation);
+    its first point's seconds when that is already as accurate (see :func:`analyse`)."""
     if not truth or error is None or error <= 0:
         return None, False
     for i, (_, sec, err) in enumerate(truth):
@@ -94,7 +95,9 @@ def analyse(found):
         stops = next(n for n, _, e in c if e <= plateau * (1.0 + PLATEAU_TOLERANCE))
         seconds, extrapolated = truth_crossing(truth, plateau)
         out[key] = {"plateau_error": plateau, "stops_improving_at": stops, "max_samples": c[-1][0],
-                    "seconds_at_plateau": c[-1][1], "truth_seconds": seconds, "extrapolated": extrapolated}
+                    "seconds_at_plateau": c[-1][1], "seconds_stops": next(s for n, s, _ in c if n == stops),
+                    "truth_seconds": seconds, "extrapolated": extrapolated,
+                    "truth_first": bool(truth) and truth[0][2] <= plateau}
     return out
 
 
@@ -171,12 +174,16 @@ def sentences(records):
                 continue
             if f["truth_seconds"] is None:
                 truth = "the truth has no curve in this run"
+            elif f["truth_first"]:
+                n0, s0, _ = found["truth"][0]
+                truth = (f"the truth is as accurate already at its fewest samples ({n0} spp, {s0:.3g} s of "
+                         f"sampling; this mode flattens after {f['seconds_stops']:.3g} s)")
             else:
-                ratio = f["truth_seconds"] / f["seconds_at_plateau"] if f["seconds_at_plateau"] else None
+                ratio = f["truth_seconds"] / f["seconds_stops"] if f["seconds_stops"] else None
                 truth = (f"the truth reaches that error after {'~' if f['extrapolated'] else ''}"
-                         f"{f['truth_seconds']:.3g} s of sampling"
-                         + (" (extrapolated)" if f["extrapolated"] else "")
-                         + (f", {ratio:.0f}x this mode's {f['seconds_at_plateau']:.3g} s" if ratio else ""))
+                         f"{f['truth_seconds']:.3g} s of sampling" + (" (extrapolated)" if f["extrapolated"] else ""))
+                if ratio:
+                    truth += f", {ratio:.2g}x the {f['seconds_stops']:.3g} s this mode needs to flatten"
             lines.append(f"{cmp.MODE_LABELS[mode].title()} ({cmp.BACKEND_LABELS[backend]}): error "
                          f"{f['plateau_error']:.4f} at {f['max_samples']} spp, within "
                          f"{100 * PLATEAU_TOLERANCE:.0f} % of it from {f['stops_improving_at']} spp; {truth}.")
