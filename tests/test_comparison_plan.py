@@ -109,7 +109,8 @@ def test_09_target_counts_per_backend():
     assert plan.target_counts(final, "osl") == [4, 16, 64, 256, 1]
     assert plan.target_counts(final, "eevee") == [4, 16, 64, 1]
     no_trade = dict(final, trade_samples=())
-    assert plan.target_counts(no_trade, "native") == [1, 256, 1]  # a warm-up render instead
+    assert plan.target_counts(no_trade, "native") == [256, 1]
+    assert plan.target_counts(dict(no_trade, eevee_trade_samples=()), "eevee") == [1, 64, 1]  # EEVEE warms up
 
 
 def test_10_farm_estimate_scales_measured_rates_to_the_final_quality():

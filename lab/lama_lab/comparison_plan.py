@@ -207,12 +207,12 @@ def _rates(records, resolution, mode):
 
 def target_counts(quality, backend, trade=True):
     """Sample counts of the renders a mode task makes per mode on ``backend`` at ``quality`` (a
-    QUALITIES entry): the trade points (without ``trade``, or none: one warm-up render), the main
-    render, the 1-sample timing."""
+    QUALITIES entry): the trade points (without ``trade``, or none: EEVEE's warm-up render), the
+    main render, the 1-sample timing."""
     eevee = backend == "eevee"
     main = quality["eevee_samples" if eevee else "samples"]
     small = [n for n in quality["eevee_trade_samples" if eevee else "trade_samples"] if n != main] if trade else []
-    return (small or [1]) + [main, 1]
+    return (small or ([1] if eevee else [])) + [main, 1]
 
 
 def farm_estimate(records, settings, target="final", machines=(1, 4, 15, 45)):

@@ -150,6 +150,11 @@ def _cached_truth(stage, case, settings, cache, seed, samples, out_dir=None):
     return key, hit[0], hit[1]
 
 
+def warm_up(backend):
+    """Sample counts of the untimed renders a mode render needs first on ``backend`` (EEVEE: one)."""
+    return [1] if backend == "eevee" else []
+
+
 def per_sample(seconds, seconds_1, samples):
     """(seconds per sample, is_bound): (t(N) - t(1)) / (N - 1); where that is not positive -- a render
     too small to time apart from its fixed cost -- the whole render's t(N) / N, an upper bound."""
@@ -254,11 +259,12 @@ def run_case(stage, case, settings, cache, out_dir, log, done=None, with_flip=Tr
             try:
                 stem = os.path.join(cdir, f"{mode}.{backend}")
                 scratch = os.path.join(scratch_dir(), "trade.exr")
-                # Fewer samples first: they are the trade curve's points and they warm the backend up
-                # (EEVEE compiles the material's shaders in its first render, OSL JIT-compiles), so the
-                # main render and the 1-sample render after it are timed warm.
+                # Fewer samples first: they are the trade curve's points, and they warm EEVEE up (it
+                # compiles the material's shaders in its first render; without trade points it gets a
+                # 1-sample warm-up), so the main render and the 1-sample render after it are timed warm.
+                # Cycles is not slower the first time (measured, OSL and SVM: 1.78 s then 1.93 s).
                 small = {}
-                for n in [c for c in counts if c != samples] or [1]:
+                for n in [c for c in counts if c != samples] or warm_up(backend):
                     small[n], _ = render_to(stage, scratch, n, 0, settings.bounces, settings.resolution, backend)
                 img, seconds = render_to(stage, stem + ".exr", samples, 0, settings.bounces,
                                          settings.resolution, backend)
@@ -585,7 +591,8 @@ def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_
                 jobs += [("truth", 0 if hit else n * px) for hit, n in zip(found, task.samples(settings), strict=True)]
             def work(b, case):
                 n = settings.samples_for(b)
-                small = [c for c in (settings.trade_counts(b) if settings.draws_trade(case) else ()) if c != n] or [1]
+                small = [c for c in (settings.trade_counts(b) if settings.draws_trade(case) else ()) if c != n]
+                small = small or warm_up(b)
                 return b, (n + 1 + sum(small)) * px, len(small) + 2  # the trade points or a warm-up, main, 1 spp
 
             for case in modes:
