@@ -1,0 +1,288 @@
+"""Directional albedo of the layering modes against the stochastic reference (issue #10 item 4, second half).
+
+The issue's targets for every mode that claims coating physics: mean |error| <= 0.008 and max <= 0.025
+against the random walk (``lama_lab.stochastic.reference_table()``), over diffuse, smooth and rough
+conductor and dielectric bases, coats of IOR 1.1-3, roughness 0-0.6, clear or absorbing, views 0-85
+degrees. They are NOT met; these tests hold the measured level so that a regression fails, and the
+exact identities of the probe. Method and the full-grid numbers: ``docs/albedo_check.md``
+(``scripts/albedo_check.py``).
+
+Measured on this file's subset (``SUBSET``: 13 slabs spanning the grid; 9 on the native backend, which
+cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Blender 5.0.1, add-on at
+446af72 (mean / max |error| over slabs x 6 views x RGB):
+
+    backend mode            all              no dielectric base    views 0-75     coats of
+                                             under a higher IOR                   roughness 0
+    osl     ROUGH_COATING   0.0276 / 0.2495  0.0190 / 0.1557       0.0267/0.2495  0.0021 / 0.0125
+    osl     SMOOTH_COATING  0.0447 / 0.4291  0.0281 / 0.2800       0.0475/0.4291  0.0021 / 0.0125
+    native  ROUGH_COATING   0.0632 / 0.4744  (no dielectric base)  0.0330/0.1927  0.0035 / 0.0161
+    native  SMOOTH_COATING  0.0751 / 0.4749                        0.0473/0.2884  0.0035 / 0.0161
+
+Worst: OSL, glass under a coat of IOR 3.0 at 50 deg (+0.25 / +0.43: the base's closure takes the raw
+IOR ratio 0.5 at the outside angle, a total-internal-reflection ring); native, rough tinted coats at 85
+deg (+0.47: the native top reflects the smooth Fresnel whatever its roughness). The full grid (150
+slabs, 32 spp): OSL Rough Coating 0.0219 / 0.4599, Smooth 0.0401 / 0.4670; native Rough 0.0474 / 0.4720,
+Smooth 0.0695 / 0.4728 (docs/albedo_check.md). Bare bases with an exact answer (Lambert, smooth gold,
+smooth glass) agree with the reference to 1e-3 at every view, 85 included: the probe and its reading
+are exact; the errors are the layering's (and, for rough bases, up to 0.03 at 85 deg, Cycles' own
+multiple-scattering GGX closures).
+"""
+
+import numpy as np
+import pytest
+
+from lama_lab import albedo_check as A
+from lama_lab import stochastic as S
+
+from .helpers import import_script
+
+RESOLUTION = 1024  # the strip (lama_lab.albedo_check.Strip): 85 deg needs pixels this small
+SAMPLES = 16  # noise (SE of a view) up to 0.004 at 85 deg, median 3e-4
+
+SUBSET = (
+    "diffuse|ior=1.5|r=0.0|clear",
+    "diffuse|ior=2.2|r=0.3|tinted",
+    "diffuse|ior=3.0|r=0.6|clear",
+    "gold|ior=1.1|r=0.3|tinted",
+    "gold|ior=2.2|r=0.0|clear",
+    "rough_gold|ior=1.5|r=0.6|tinted",
+    "rough_gold|ior=3.0|r=0.3|clear",
+    "rough_copper|ior=1.5|r=0.3|clear",
+    "rough_copper|ior=2.2|r=0.6|tinted",
+    "glass|ior=1.1|r=0.0|tinted",
+    "glass|ior=3.0|r=0.3|clear",
+    "rough_glass|ior=1.5|r=0.0|tinted",
+    "rough_glass|ior=2.2|r=0.6|clear",
+)
+
+# Measured on SUBSET (module docstring): (mean |error|, max |error|) per (backend, mode), over all of the
+# backend's slabs and views, and over the parts the docstring names. The test allows 10 % or 0.002 more,
+# whichever is larger (renders are deterministic for a seed; the margin is for other Blender builds).
+# Lower the numbers when the physics improves.
+MEASURED = {
+    ("osl", "ROUGH_COATING"): (0.0276, 0.2495),
+    ("osl", "SMOOTH_COATING"): (0.0447, 0.4291),
+    ("native", "ROUGH_COATING"): (0.0632, 0.4744),
+    ("native", "SMOOTH_COATING"): (0.0751, 0.4749),
+}
+MEASURED_WITHOUT_TIR = {("osl", "ROUGH_COATING"): (0.0190, 0.1557), ("osl", "SMOOTH_COATING"): (0.0281, 0.2800)}
+MEASURED_0_75 = {
+    ("osl", "ROUGH_COATING"): (0.0267, 0.2495),
+    ("osl", "SMOOTH_COATING"): (0.0475, 0.4291),
+    ("native", "ROUGH_COATING"): (0.0330, 0.1927),
+    ("native", "SMOOTH_COATING"): (0.0473, 0.2884),
+}
+# Coats of roughness 0 (both modes are the same there): within the issue's targets on this subset (not on
+# the full grid: max 0.084, rough copper and gold under smooth coats at 65-85 deg).
+MEASURED_SMOOTH_COATS = {"osl": (0.0021, 0.0125), "native": (0.0035, 0.0161)}
+# A bare base with an exact answer against the table, measured at 16 spp: 5e-4 (Lambert, at 0 deg: noise), 3e-4
+# (smooth gold, 85 deg), 6e-4 (smooth glass, 85 deg: the quadratic's residue where Fresnel bends fastest).
+BARE_EXACT = 2e-3
+
+
+def _allowed(measured):
+    return measured + max(0.1 * measured, 0.002)
+
+
+@pytest.fixture(scope="module")
+def table():
+    return S.reference_table()
+
+
+@pytest.fixture
+def probe(scene, tmp_path):
+    return A.Probe(scene, str(tmp_path), RESOLUTION, SAMPLES)
+
+
+def _tir(label):
+    """A dielectric base under a coat of higher IOR (the OSL base closure's total-internal-reflection ring)."""
+    info = A.parse_label(label)
+    return info["base"] in ("glass", "rough_glass") and info.get("ior", 0.0) > 1.5
+
+
+def _err(table, label, reading):
+    ref, _ = table.row(label)
+    return reading.mean - ref
+
+
+# -- bpy-free: the mapping, the reading, the summaries, the CLI's arguments -------------------------------
+
+
+@pytest.mark.unit
+def test_01_every_slab_maps_to_a_spec_or_says_why(table):
+    from lama_layers.core import specs
+
+    for label, slab in zip(table.labels, table.slabs, strict=True):
+        for backend in A.BACKENDS:
+            try:
+                spec = A.spec_for(slab, "SMOOTH_COATING", backend)
+            except A.Unsupported as e:
+                assert backend == "native" and label.split("|")[0] in ("glass", "rough_glass"), (label, e)
+                assert "Glass BSDF" in str(e)
+                continue
+            info = A.parse_label(label)
+            if "ior" not in info:
+                assert not isinstance(spec, specs.Layer)
+                continue
+            assert isinstance(spec, specs.Layer) and spec.mode == "SMOOTH_COATING"
+            coat = slab.coats[0]
+            assert (spec.top.ior, spec.top.roughness, spec.top_thickness) == (coat.ior, coat.roughness, coat.thickness)
+            assert spec.top.absorption_color == coat.absorption_color
+            assert spec.top.absorption_radius == coat.absorption_radius
+            assert (spec.top.ior, spec.top.roughness) == (info["ior"], info["roughness"])
+    gold = A.spec_for(table.slabs[table.labels.index("rough_gold")], "AUTO", "osl")
+    assert (gold.preset, gold.roughness) == ("gold", 0.3)
+    glass = A.spec_for(table.slabs[table.labels.index("rough_glass|ior=2.2|r=0.6|clear")], "AUTO", "osl")
+    assert glass.base.transmission_tint == (0.0, 0.0, 0.0) and (glass.base.ior, glass.base.roughness) == (1.5, 0.3)
+    assert A.claims_coating("AUTO", glass) and not A.claims_coating("FRESNEL_BLEND", glass)
+    diffuse = A.spec_for(table.slabs[table.labels.index("diffuse|ior=1.5|r=0.3|tinted")], "AUTO", "osl")
+    assert not A.claims_coating("AUTO", diffuse) and A.resolved_mode(diffuse) == "FRESNEL_BLEND"
+
+
+@pytest.mark.unit
+def test_02_view_reading_recovers_a_known_albedo():
+    """A synthetic strip whose pixels are a known function of the cosine (Fresnel-like, steep at grazing),
+    with noise: the reading is within its own error of the truth at every view, 85 included."""
+    strip = A.Strip.around(RESOLUTION)
+    cos = strip.cos_view()
+    mask = strip.inside()
+    rng = np.random.default_rng(1)
+
+    def truth(c):
+        return np.stack([0.04 + 0.96 * (1 - c) ** 5, 0.5 + 0.2 * c, 0.3 + 0.0 * c], axis=-1)
+
+    px = truth(np.nan_to_num(cos)) + rng.normal(0, 0.01, cos.shape + (3,))
+    reading = A.view_albedo(px, cos, mask)
+    expect = truth(np.cos(np.radians(S.TABLE_VIEWS_DEG)))
+    assert (reading.pixels >= A.MIN_PIXELS).all()
+    assert np.all(np.abs(reading.mean - expect) < 5 * reading.stderr + 1e-4)
+    assert reading.stderr.max() < 0.003
+
+
+@pytest.mark.unit
+def test_03_summary_and_report_of_a_synthetic_result():
+    views = list(S.TABLE_VIEWS_DEG)
+    rows = []
+    for mode, err in (("ROUGH_COATING", 0.01), ("FRESNEL_BLEND", 0.2)):
+        for label in ("gold|ior=1.5|r=0.0|clear", "diffuse|ior=1.5|r=0.0|clear"):
+            e = np.full((6, 3), err)
+            e[-1, 2] = 3 * err
+            rows.append({"backend": "osl", "mode": mode, "label": label, **A.parse_label(label),
+                         "claims_coating": mode == "ROUGH_COATING", "error": e.tolist(),
+                         "stderr": np.full((6, 3), 1e-3).tolist()})
+    result = {"rows": rows, "unsupported": [], "settings": {"views_deg": views, "resolution": 1024, "samples": 16,
+                                                            "renders": 4, "render_seconds": 1.0, "table_paths": 1,
+                                                            "table_seed": 0}}
+    s = A.summarize(result)["osl"]
+    assert s["ROUGH_COATING"]["mean_abs"] == pytest.approx(0.01 * (17 + 3) / 18)
+    assert s["ROUGH_COATING"]["max_abs"] == pytest.approx(0.03)
+    assert s["ROUGH_COATING"]["worst"]["view_deg"] == 85 and s["ROUGH_COATING"]["worst"]["channel"] == "B"
+    assert s["ROUGH_COATING"]["without_85"]["max_abs"] == pytest.approx(0.01)
+    assert not s["ROUGH_COATING"]["meets_targets"] and not s["FRESNEL_BLEND"]["holds_to_targets"]
+    assert set(s["ROUGH_COATING"]["by_base"]) == {"gold", "diffuse"}
+    md = A.markdown(result)
+    assert "| osl | ROUGH_COATING | 2 |" in md and "not held" in md
+
+
+BAD_ARGS = [
+    (["--modes", "fresnel"], "unknown mode 'FRESNEL'"),
+    (["--modes", ","], "--modes is empty"),
+    (["--backend", "eevee"], "unknown backend 'eevee'"),
+    (["--backend", "osl,osl"], "listed twice"),
+    (["--slabs", "0"], "--slabs 0 is out of range"),
+    (["--slabs", "many"], "expected all or a whole number"),
+    (["--samples", "0"], "--samples 0 is out of range"),
+    (["--samples", "lots"], "expected a whole number"),
+    (["--resolution", "256"], "--resolution 256 is out of range"),
+    (["--out", "{file}"], "is a file, not a folder"),
+]
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("argv,message", BAD_ARGS, ids=[" ".join(a) for a, _ in BAD_ARGS])
+def test_04_cli_bad_arguments_are_one_line_and_exit_2(argv, message, tmp_path, capsys):
+    cli = import_script("albedo_check")
+    f = tmp_path / "a_file"
+    f.write_text("")
+    argv = [a.replace("{file}", str(f)) for a in argv]
+    with pytest.raises(SystemExit) as e:
+        cli.parse_args(["--out", str(tmp_path / "out"), *argv])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message.replace("{file}", str(f)) in err, err
+
+
+@pytest.mark.unit
+def test_05_cli_good_arguments(tmp_path):
+    cli = import_script("albedo_check")
+    a = cli.parse_args(["--out", str(tmp_path), "--modes", "rough_coating,AUTO", "--backend", "all", "--slabs", "12"])
+    assert a.modes == ("ROUGH_COATING", "AUTO") and a.backend == A.BACKENDS and a.slabs == 12
+    assert len(A.subset(S.reference_table(), 12)) == 12
+
+
+# -- renders ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("backend", A.BACKENDS)
+def test_06_bare_bases_with_an_exact_answer_are_the_reference(probe, table, backend):
+    """Lambert (its albedo), smooth gold (exact Fresnel), smooth glass over black (exact Fresnel; OSL only):
+    the probe read at the table's views is the reference within BARE_EXACT, 85 degrees included -- the
+    probe, its calibration and the reading add nothing measurable."""
+    for label in ("diffuse", "gold", "glass"):
+        slab = table.slabs[table.labels.index(label)]
+        try:
+            spec = A.spec_for(slab, backend=backend)
+        except A.Unsupported:
+            assert backend == "native" and label == "glass"
+            continue
+        reading, _ = probe.measure(spec, backend)
+        err = _err(table, label, reading)
+        assert np.abs(err).max() < BARE_EXACT, (label, err)
+        assert reading.stderr.max() < 1e-3, (label, reading.stderr)
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("backend", A.BACKENDS)
+def test_07_auto_renders_as_the_mode_it_resolves_to(probe, table, backend):
+    """Auto is Rough Coating over a glossy base and Fresnel Blend over a diffuse one: the same image."""
+    for label, resolved in (("rough_copper|ior=2.2|r=0.6|tinted", "ROUGH_COATING"),
+                            ("diffuse|ior=2.2|r=0.3|tinted", "FRESNEL_BLEND")):
+        slab = table.slabs[table.labels.index(label)]
+        auto = probe.render(A.spec_for(slab, "AUTO", backend), backend)
+        same = probe.render(A.spec_for(slab, resolved, backend), backend)
+        assert np.abs(auto - same).max() < 1e-6, label
+
+
+@pytest.mark.render
+@pytest.mark.parametrize("mode", A.COATING_MODES)
+@pytest.mark.parametrize("backend", A.BACKENDS)
+def test_08_coating_modes_hold_their_measured_level(probe, table, backend, mode):
+    """Rough and Smooth Coating over SUBSET: mean and max |error| against the random walk no worse than
+    measured (module docstring; the issue's targets, 0.008 / 0.025, are not met)."""
+    rows = []
+    for label in SUBSET:
+        slab = table.slabs[table.labels.index(label)]
+        try:
+            spec = A.spec_for(slab, mode, backend)
+        except A.Unsupported:
+            continue
+        reading, _ = probe.measure(spec, backend)
+        rows.append((label, _err(table, label, reading)))
+    assert len(rows) == (13 if backend == "osl" else 9)
+    report = []
+
+    def check(name, measured, rows_, views=slice(None)):
+        e = np.abs(np.array([e for _, e in rows_]))[:, views]
+        mean, worst = float(e.mean()), float(e.max())
+        report.append(f"{backend} {mode} {name}: mean {mean:.4f} max {worst:.4f}")
+        assert mean <= _allowed(measured[0]) and worst <= _allowed(measured[1]), report[-1]
+
+    check("all", MEASURED[(backend, mode)], rows)
+    check("views 0-75", MEASURED_0_75[(backend, mode)], rows, slice(0, 5))
+    if (backend, mode) in MEASURED_WITHOUT_TIR:
+        check("no dielectric base under a higher IOR", MEASURED_WITHOUT_TIR[(backend, mode)],
+              [(label, e) for label, e in rows if not _tir(label)])
+    check("coats of roughness 0", MEASURED_SMOOTH_COATS[backend],
+          [(label, e) for label, e in rows if "|r=0.0|" in label])
+    print("\n".join(report))
