@@ -124,3 +124,15 @@ def test_14_absorption_volume_leaves_the_colour_after_one_radius():
     colour, density = evaluate(F.absorption_volume, absorption_color=(0.5, 0.25, 0.8), absorption_radius=2.0)
     sigma = density * (1.0 - colour)  # Cycles: sigma_a = density (1 - color)
     assert np.exp(-sigma * 2.0) == pytest.approx((0.5, 0.25, 0.8))
+
+
+def test_glass_under_a_denser_coat_is_not_totally_reflecting():
+    """A 1.5 glass under a 2.2 coat, seen through it (view_eta > 1), is evaluated at the outside angle:
+    its closure gets the inverted ratio (no total internal reflection, which no ray refracted into the
+    coat reaches); under real glass (view_eta 1, the ground truth's shells) it keeps the ratio 1.5 / 2.2."""
+    def eta(view_eta):
+        return float(evaluate(F.glass_eta, ior=1.5, outside_ior=2.2, view_eta=view_eta))
+
+    assert eta(2.2) == pytest.approx(2.2 / 1.5)
+    assert eta(1.0) == pytest.approx(1.5 / 2.2)
+    assert float(evaluate(F.glass_eta, ior=1.5, outside_ior=1.0, view_eta=1.0)) == pytest.approx(1.5)

@@ -462,8 +462,8 @@ def _native_dielectric(b, s, params, x, y):
     b.link(nb, glossy.inputs["Normal"])
     top = _mix_shader(b, top_fac, s["below"], glossy.outputs[0], x + 1100, y - 300, label="over below")
     # standalone (or a base): a glass
-    color, eta = b.formula(F.native_glass, [params["ior"], s["outside_ior"], params["transmission_tint"],
-                                            s["coat_tint"]], x + 600, y + 200)
+    color, eta = b.formula(F.native_glass, [params["ior"], s["outside_ior"], s["view_eta"],
+                                            params["transmission_tint"], s["coat_tint"]], x + 600, y + 200)
     glass = b.node("ShaderNodeBsdfGlass", x + 900, y + 300, distribution="MULTI_GGX")
     b.link(color, glass.inputs["Color"])
     b.link(eta, glass.inputs["IOR"])

@@ -387,12 +387,23 @@ void lama_native_dielectric_top(float fresnel_o, float roughness, color reflecti
     fac_out = (clamp(top_weight, 0.0, 1.0) * lama_top_albedo(fresnel_o, roughness)) * m;
 }
 
+// The IOR a standalone dielectric's closure gets: relative to the medium above. Seen through a coat
+// (view_eta > 1) the closure is evaluated at the outside angle, where a ratio below 1 would put it in
+// total internal reflection that light refracted into the coat never reaches (a 1.5 glass under a 2.2
+// coat: beyond 43 degrees outside, while inside the coat no ray is steeper than 27): then the ratio is
+// inverted, as relative_ior does (the same Fresnel at the angle on the other side). Under real glass
+// (view_eta 1: the ground truth's shells, where the renderer refracts) the ratio is kept.
+float lama_glass_eta(float ior, float outside_ior, float view_eta)
+{
+    return (view_eta > 1.0001) ? lama_relative_ior(ior, outside_ior) : ior / max(outside_ior, 0.0001);
+}
+
 // A standalone dielectric as Blender's Glass BSDF: one colour for both lobes (the transmission
-// tint, and the coats above), the IOR relative to the medium above.
-void lama_native_glass(float ior, float outside_ior, color transmission_tint, color coat_tint, output color color_out, output float eta_out)
+// tint, and the coats above), the IOR as glass_eta gives it.
+void lama_native_glass(float ior, float outside_ior, float view_eta, color transmission_tint, color coat_tint, output color color_out, output float eta_out)
 {
     color_out = clamp(transmission_tint, 0.0, 1.0) * coat_tint;
-    eta_out = ior / max(outside_ior, 0.0001);
+    eta_out = lama_glass_eta(ior, outside_ior, view_eta);
 }
 
 #endif  // LAMA_PHYSICS_H

@@ -457,8 +457,21 @@ def native_dielectric_top(o, fresnel_o: FLOAT, roughness: FLOAT, reflection_tint
     return t / o.max(m, 1e-6) * coat_tint, fac
 
 
+@formula
+def glass_eta(o, ior: FLOAT, outside_ior: FLOAT, view_eta: FLOAT) -> FLOAT:
+    """The IOR a standalone dielectric's closure gets: relative to the medium above. Seen through a coat
+    (view_eta > 1) the closure is evaluated at the outside angle, where a ratio below 1 would put it in
+    total internal reflection that light refracted into the coat never reaches (a 1.5 glass under a 2.2
+    coat: beyond 43 degrees outside, while inside the coat no ray is steeper than 27): then the ratio is
+    inverted, as relative_ior does (the same Fresnel at the angle on the other side). Under real glass
+    (view_eta 1: the ground truth's shells, where the renderer refracts) the ratio is kept."""
+    raw = ior / o.max(outside_ior, 1e-4)
+    return o.select(o.gt(view_eta, 1.0 + ETA_EPS), relative_ior(o, ior, outside_ior), raw)
+
+
 @formula(outputs=("color", "eta"))
-def native_glass(o, ior: FLOAT, outside_ior: FLOAT, transmission_tint: COLOR, coat_tint: COLOR) -> (COLOR, FLOAT):
+def native_glass(o, ior: FLOAT, outside_ior: FLOAT, view_eta: FLOAT, transmission_tint: COLOR,
+                 coat_tint: COLOR) -> (COLOR, FLOAT):
     """A standalone dielectric as Blender's Glass BSDF: one colour for both lobes (the transmission
-    tint, and the coats above), the IOR relative to the medium above."""
-    return o.clamp(transmission_tint, 0.0, 1.0) * coat_tint, ior / o.max(outside_ior, 1e-4)
+    tint, and the coats above), the IOR as glass_eta gives it."""
+    return o.clamp(transmission_tint, 0.0, 1.0) * coat_tint, glass_eta(o, ior, outside_ior, view_eta)
