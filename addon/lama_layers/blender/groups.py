@@ -452,9 +452,9 @@ def _native_dielectric(b, s, params, x, y):
     r = b.math("SQRT", a, None, x + 200, y - 500)
     # as a top: a glossy reflection mixed over below by its albedo
     eta = b.formula(F.relative_ior, [params["ior"], s["outside_ior"]], x + 200, y - 400)
-    fresnel = fresnel_view(b, eta, nb, x + 400, y - 400)
+    cos_o = cos_view(b, nb, incoming, x + 400, y - 400)
     top_color, top_fac = b.formula(F.native_dielectric_top,
-                                   [fresnel, params["roughness"], params["reflection_tint"], s["coat_tint"],
+                                   [cos_o, eta, params["roughness"], params["reflection_tint"], s["coat_tint"],
                                     s["top_weight"]], x + 600, y - 400)
     glossy = b.node("ShaderNodeBsdfAnisotropic", x + 900, y - 300, distribution="MULTI_GGX")
     b.link(top_color, glossy.inputs["Color"])

@@ -368,23 +368,28 @@ void lama_native_conductor(float cos_o, float view_eta, color n, color k, color 
     approximate_out = max(clamp(coated, 0.0, 1.0), (3.0 - (ch[0] + ch[1] + ch[2])) > 1e-06);
 }
 
-// Directional albedo of a dielectric top's reflection (what Cycles' layer() takes from its LUT),
-// from its Fresnel at the view angle: the smooth Fresnel.
-float lama_top_albedo(float fresnel_o, float roughness)
+// Directional albedo of a rough dielectric top's reflection (what Cycles' layer() takes from its
+// LUT): the Fresnel at a cosine moved toward the normal by alpha, over 1 + 1.5 alpha^2. Rough facets
+// face a grazing view more squarely, and the roughest lose light into the interior by multiple
+// scattering. Fitted by hand to the stochastic reference (a rough dielectric over black, IOR 1.1-3,
+// views 0-85 degrees): within 0.06 up to roughness 0.6, 0.13 at roughness 1 and grazing (the smooth
+// Fresnel there: 0.54 off); exactly the smooth Fresnel at roughness 0.
+float lama_top_albedo(float cos_o, float eta, float roughness)
 {
-    return clamp(fresnel_o, 0.0, 1.0);
+    float a = lama_alpha(roughness);
+    return lama_fresnel_dielectric(clamp(cos_o, 0.0, 1.0) + ((1.0 - clamp(cos_o, 0.0, 1.0)) * a), eta) / (1.0 + ((1.5 * a) * a));
 }
 
 // A dielectric top as a Fresnel mix: (1 - fac) below + fac glossy(color). fac = topMix x the
 // top's albedo x its largest tint channel -- Cycles' layer() dims the base by the largest channel
-// too -- and the glossy lobe carries the tint's hue and the coats above. fresnel_o = F(cos_o, eta)
-// with eta = relative_ior(ior, outside_ior) (Blender's Fresnel node).
-void lama_native_dielectric_top(float fresnel_o, float roughness, color reflection_tint, color coat_tint, float top_weight, output color color_out, output float fac_out)
+// too -- and the glossy lobe carries the tint's hue and the coats above. eta =
+// relative_ior(ior, outside_ior).
+void lama_native_dielectric_top(float cos_o, float eta, float roughness, color reflection_tint, color coat_tint, float top_weight, output color color_out, output float fac_out)
 {
     color ch = clamp(reflection_tint, 0.0, 1.0);
     float m = max(ch[0], max(ch[1], ch[2]));
     color_out = (clamp(reflection_tint, 0.0, 1.0) / max(m, 1e-06)) * coat_tint;
-    fac_out = (clamp(top_weight, 0.0, 1.0) * lama_top_albedo(fresnel_o, roughness)) * m;
+    fac_out = (clamp(top_weight, 0.0, 1.0) * lama_top_albedo(cos_o, eta, roughness)) * m;
 }
 
 // The IOR a standalone dielectric's closure gets: relative to the medium above. Seen through a coat

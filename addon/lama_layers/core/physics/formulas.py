@@ -438,22 +438,28 @@ def native_conductor(o, cos_o: FLOAT, view_eta: FLOAT, n: COLOR, k: COLOR, tint:
 
 
 @formula
-def top_albedo(o, fresnel_o: FLOAT, roughness: FLOAT) -> FLOAT:
-    """Directional albedo of a dielectric top's reflection (what Cycles' layer() takes from its LUT),
-    from its Fresnel at the view angle: the smooth Fresnel."""
-    return o.clamp(fresnel_o, 0.0, 1.0)
+def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
+    """Directional albedo of a rough dielectric top's reflection (what Cycles' layer() takes from its
+    LUT): the Fresnel at a cosine moved toward the normal by alpha, over 1 + 1.5 alpha^2. Rough facets
+    face a grazing view more squarely, and the roughest lose light into the interior by multiple
+    scattering. Fitted by hand to the stochastic reference (a rough dielectric over black, IOR 1.1-3,
+    views 0-85 degrees): within 0.06 up to roughness 0.6, 0.13 at roughness 1 and grazing (the smooth
+    Fresnel there: 0.54 off); exactly the smooth Fresnel at roughness 0."""
+    a = o.let("a", alpha(o, roughness))
+    c = o.clamp(cos_o, 0.0, 1.0)
+    return fresnel_dielectric(o, c + (1.0 - c) * a, eta) / (1.0 + 1.5 * a * a)
 
 
 @formula(outputs=("color", "fac"))
-def native_dielectric_top(o, fresnel_o: FLOAT, roughness: FLOAT, reflection_tint: COLOR, coat_tint: COLOR,
+def native_dielectric_top(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT, reflection_tint: COLOR, coat_tint: COLOR,
                           top_weight: FLOAT) -> (COLOR, FLOAT):
     """A dielectric top as a Fresnel mix: (1 - fac) below + fac glossy(color). fac = topMix x the
     top's albedo x its largest tint channel -- Cycles' layer() dims the base by the largest channel
-    too -- and the glossy lobe carries the tint's hue and the coats above. fresnel_o = F(cos_o, eta)
-    with eta = relative_ior(ior, outside_ior) (Blender's Fresnel node)."""
+    too -- and the glossy lobe carries the tint's hue and the coats above. eta =
+    relative_ior(ior, outside_ior)."""
     t = o.clamp(reflection_tint, 0.0, 1.0)
     m = o.let("m", o.max_channel(t))
-    fac = o.clamp(top_weight, 0.0, 1.0) * top_albedo(o, fresnel_o, roughness) * m
+    fac = o.clamp(top_weight, 0.0, 1.0) * top_albedo(o, cos_o, eta, roughness) * m
     return t / o.max(m, 1e-6) * coat_tint, fac
 
 
