@@ -96,6 +96,20 @@ def _upstream(sock, seen=None):
     return seen
 
 
+def _edit_function(text, name):
+    """``text`` with a statement added to the body of OSL function ``name`` (a change to what it computes)."""
+    start = text.index(f" {name}(")
+    brace = text.index("{", start)
+    return text[:brace + 1] + "\n    float lama_test_edit = 0.0;" + text[brace + 1:]
+
+
+def _functions(text, reached):
+    """Names of the functions in ``text`` that the shader reaches (or does not)."""
+    used = keys.osl_used_source(text)
+    names = [n for n, kind, body in keys.osl_items(text) if kind == "code" and n and not body.startswith("shader")]
+    return [n for n in names if (f" {n} (" in used) == reached]
+
+
 def _native_only_node(tree):
     """A node of the group's native branch that the OSL branch does not use, with an unlinked float input."""
     pick = _pick(tree)
@@ -122,10 +136,13 @@ def test_05_the_native_branch_stamps_and_unused_formulas_are_not_in_the_truth_fi
     group["lama_stamp"] = "another stamp"  # the add-on's stamp of every formula changes
     script = next(n for n in group.nodes if n.bl_idname == "ShaderNodeScript").script
     text = script.as_string()
-    # A formula the conductor's shader does not call changes (it is in the inlined header).
-    assert "void lama_native_glass(" in text
-    script.from_string(text.replace("eta_out = ior / max(outside_ior, 0.0001);",
-                                    "eta_out = ior / max(outside_ior, 0.001);"))
+    # Formulas the conductor's shader does not call change (they are in the inlined header).
+    unused = _functions(text, reached=False)
+    assert len(unused) > 10 and "lama_native_glass" in unused
+    edited = text
+    for name in unused:
+        edited = _edit_function(edited, name)
+    script.from_string(edited)
     assert script.as_string() != text
     assert cache.material_fingerprint(mat) == before
     assert cache.material_fingerprint(mat, backend="native") != before_native  # the native one did change
@@ -145,11 +162,13 @@ def test_06_what_the_truth_renders_is_in_its_fingerprint(blender):
     assert cache.material_fingerprint(mat) == before
     script = next(n for n in group.nodes if n.bl_idname == "ShaderNodeScript").script
     text = script.as_string()
-    assert "float lama_seen_alpha(" in text
-    script.from_string(text.replace("return max(r * r, 1e-06);", "return max(r * r, 1e-05);", 1))
-    assert script.as_string() != text
-    assert cache.material_fingerprint(mat) != before  # lama_alpha, which the shader reaches
+    reached = _functions(text, reached=True)
+    assert "lama_fresnel_conductor" in reached and "lama_seen_alpha" in reached
+    for name in reached:  # each function the shader reaches, directly or not, is in the fingerprint
+        script.from_string(_edit_function(text, name))
+        assert cache.material_fingerprint(mat) != before, name
     script.from_string(text)
+    assert cache.material_fingerprint(mat) == before
     evaluate = next(n for n in mat.node_tree.nodes if n.bl_idname == "NodeEvaluateClosure")
     ior = next(s for s in evaluate.inputs if s.name == "Outside IOR" or "outside" in s.name.lower())
     ior.default_value = 1.6

@@ -23,7 +23,7 @@ The ground truth
     (object coordinates: all objects share one unit-sphere mesh and differ by
     object scale, so the noise pattern is the same on every one). Its Volume
     output is a Volume Absorption with the layer's optical depth spread over
-    the shell's thickness (``core.comparison.shell_densities``). The Lama
+    the shell's thickness (``comparison.shell_densities``). The Lama
     renders put the layered material on a sphere of the outer shell's size,
     so truth and modes have the same silhouette.
 
@@ -285,7 +285,7 @@ def setup_mode(stage, case, mode):
 
 
 def setup_peer(stage, case):
-    """Principled BSDF with coat, set as ``core.comparison.principled_equivalent`` says."""
+    """Principled BSDF with coat, set as ``comparison.principled_equivalent`` says."""
     inputs, bumps = case.peer()
     mat = bpy.data.materials.new(f"{case.name} {cmp.PEER}")
     nt = mat.node_tree
