@@ -8,24 +8,25 @@ exact identities of the probe. Method and the full-grid numbers: ``docs/albedo_c
 (``scripts/albedo_check.py``).
 
 Measured on this file's subset (``SUBSET``: 13 slabs spanning the grid; 9 on the native backend, which
-cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Blender 5.0.1, add-on at
-446af72 (mean / max |error| over slabs x 6 views x RGB):
+cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Blender 5.0.1 (mean / max
+|error| over slabs x 6 views x RGB):
 
-    backend mode            all              no dielectric base    views 0-75     coats of
-                                             under a higher IOR                   roughness 0
-    osl     ROUGH_COATING   0.0276 / 0.2495  0.0190 / 0.1557       0.0267/0.2495  0.0021 / 0.0125
-    osl     SMOOTH_COATING  0.0447 / 0.4291  0.0281 / 0.2800       0.0475/0.4291  0.0021 / 0.0125
-    native  ROUGH_COATING   0.0632 / 0.4744  (no dielectric base)  0.0330/0.1927  0.0035 / 0.0161
-    native  SMOOTH_COATING  0.0751 / 0.4749                        0.0473/0.2884  0.0035 / 0.0161
+    backend mode            all              views 0-75       coats of roughness 0
+    osl     ROUGH_COATING   0.0222 / 0.1557  0.0200 / 0.1304  0.0021 / 0.0125
+    osl     SMOOTH_COATING  0.0290 / 0.2800  0.0284 / 0.2800  0.0021 / 0.0125
+    native  ROUGH_COATING   0.0238 / 0.1668  0.0212 / 0.1277  0.0035 / 0.0161
+    native  SMOOTH_COATING  0.0339 / 0.2746  0.0334 / 0.2746  0.0035 / 0.0161
 
-Worst: OSL, glass under a coat of IOR 3.0 at 50 deg (+0.25 / +0.43: the base's closure takes the raw
-IOR ratio 0.5 at the outside angle, a total-internal-reflection ring); native, rough tinted coats at 85
-deg (+0.47: the native top reflects the smooth Fresnel whatever its roughness). The full grid (150
-slabs, 32 spp): OSL Rough Coating 0.0219 / 0.4599, Smooth 0.0401 / 0.4670; native Rough 0.0474 / 0.4720,
-Smooth 0.0695 / 0.4728 (docs/albedo_check.md). Bare bases with an exact answer (Lambert, smooth gold,
-smooth glass) agree with the reference to 1e-3 at every view, 85 included: the probe and its reading
-are exact; the errors are the layering's (and, for rough bases, up to 0.03 at 85 deg, Cycles' own
-multiple-scattering GGX closures).
+Before two fixes this check found (add-on at 446af72): OSL 0.0276 / 0.2495 (a glass base under a denser
+coat was totally reflecting at the outside angle: +0.43; now ``glass_eta``) and native 0.0632 / 0.4744
+(the native top reflected the smooth Fresnel whatever its roughness: +0.47 at 85 deg; now ``top_albedo``).
+The full grid (150 slabs, 32 spp) after them: OSL Rough Coating 0.0153 / 0.1696, Smooth 0.0282 / 0.3753;
+native Rough 0.0179 / 0.1757, Smooth 0.0372 / 0.3722 (docs/albedo_check.md). What is left: metals under
+rough, tinted, low-IOR coats at 65-85 deg (the coat is smooth for the light crossing it), and Smooth
+Coating under rough coats (it does not roughen the base, by definition). Bare bases with an exact
+answer (Lambert, smooth gold, smooth glass) agree with the reference to 1e-3 at every view, 85 included:
+the probe and its reading are exact; the errors are the layering's (and, for rough bases, up to 0.03 at
+85 deg, Cycles' own multiple-scattering GGX closures).
 """
 
 import numpy as np
@@ -60,17 +61,16 @@ SUBSET = (
 # whichever is larger (renders are deterministic for a seed; the margin is for other Blender builds).
 # Lower the numbers when the physics improves.
 MEASURED = {
-    ("osl", "ROUGH_COATING"): (0.0276, 0.2495),
-    ("osl", "SMOOTH_COATING"): (0.0447, 0.4291),
-    ("native", "ROUGH_COATING"): (0.0632, 0.4744),
-    ("native", "SMOOTH_COATING"): (0.0751, 0.4749),
+    ("osl", "ROUGH_COATING"): (0.0222, 0.1557),
+    ("osl", "SMOOTH_COATING"): (0.0290, 0.2800),
+    ("native", "ROUGH_COATING"): (0.0238, 0.1668),
+    ("native", "SMOOTH_COATING"): (0.0339, 0.2746),
 }
-MEASURED_WITHOUT_TIR = {("osl", "ROUGH_COATING"): (0.0190, 0.1557), ("osl", "SMOOTH_COATING"): (0.0281, 0.2800)}
 MEASURED_0_75 = {
-    ("osl", "ROUGH_COATING"): (0.0267, 0.2495),
-    ("osl", "SMOOTH_COATING"): (0.0475, 0.4291),
-    ("native", "ROUGH_COATING"): (0.0330, 0.1927),
-    ("native", "SMOOTH_COATING"): (0.0473, 0.2884),
+    ("osl", "ROUGH_COATING"): (0.0200, 0.1304),
+    ("osl", "SMOOTH_COATING"): (0.0284, 0.2800),
+    ("native", "ROUGH_COATING"): (0.0212, 0.1277),
+    ("native", "SMOOTH_COATING"): (0.0334, 0.2746),
 }
 # Coats of roughness 0 (both modes are the same there): within the issue's targets on this subset (not on
 # the full grid: max 0.084, rough copper and gold under smooth coats at 65-85 deg).
@@ -92,12 +92,6 @@ def table():
 @pytest.fixture
 def probe(scene, tmp_path):
     return A.Probe(scene, str(tmp_path), RESOLUTION, SAMPLES)
-
-
-def _tir(label):
-    """A dielectric base under a coat of higher IOR (the OSL base closure's total-internal-reflection ring)."""
-    info = A.parse_label(label)
-    return info["base"] in ("glass", "rough_glass") and info.get("ior", 0.0) > 1.5
 
 
 def _err(table, label, reading):
@@ -280,9 +274,6 @@ def test_08_coating_modes_hold_their_measured_level(probe, table, backend, mode)
 
     check("all", MEASURED[(backend, mode)], rows)
     check("views 0-75", MEASURED_0_75[(backend, mode)], rows, slice(0, 5))
-    if (backend, mode) in MEASURED_WITHOUT_TIR:
-        check("no dielectric base under a higher IOR", MEASURED_WITHOUT_TIR[(backend, mode)],
-              [(label, e) for label, e in rows if not _tir(label)])
     check("coats of roughness 0", MEASURED_SMOOTH_COATS[backend],
           [(label, e) for label, e in rows if "|r=0.0|" in label])
     print("\n".join(report))
