@@ -240,3 +240,6 @@ def test_09_every_render_of_the_set_pins_the_sampling_pattern(blender):
     stage.scene.cycles.sampling_pattern = "AUTOMATIC"  # 5.2's default
     run.configure(stage, 4, 0, 8, 16, "native")
     assert stage.scene.cycles.sampling_pattern == cmp.SAMPLING_PATTERN
+    from lama_lab import render
+
+    assert render.SAMPLING_PATTERN == cmp.SAMPLING_PATTERN  # the truth key names what renders use

@@ -192,10 +192,10 @@ _BUILDERS = {
 # -- ground truth --------------------------------------------------------------
 
 # Optical depths are taken of max(c, this): -ln 0 is infinite
-# (LAYERING_PHYSICS.md section 7, "Black absorption colour").
+# (docs/physics.md section 6, "Black absorption colour").
 MIN_ABSORPTION_COLOR = 1e-6
 # |IOR - 1| below this is "no interface": Cycles' refraction is singular at
-# IOR 1 (LAYERING_PHYSICS.md section 7), and physically nothing is there.
+# IOR 1 (docs/physics.md section 6), and physically nothing is there.
 IOR_EPS = 1e-3
 
 
@@ -209,9 +209,8 @@ class Shell:
     tau_c = -ln(absorption_color_c) * top_thickness / absorption_radius, so
     exp(-tau_c) = absorption_color_c^(top_thickness / absorption_radius), the
     transmittance Lama's absorption assigns to one straight crossing of the
-    top (LAYERING_PHYSICS.md section 6, LamaDielectric; section 8,
-    "weight x c^((1/mu_o' + 1/mu_i') d / radius)"). Oblique paths get their
-    1/cos factor from the geometry itself.
+    top (docs/physics.md section 4, LamaDielectric: sigma_a = -ln(c) / radius).
+    Oblique paths get their 1/cos factor from the geometry itself.
     """
 
     ior: float
@@ -387,7 +386,7 @@ def principled_equivalent(spec):
     coat gets the top's weight, IOR and roughness, and as Coat Tint the
     round-trip transmittance at normal incidence: Cycles tints the coat by
     tint^(1/cos theta_t) along one refracted view path
-    (LAYERING_PHYSICS.md section 3, Principled coat), so at normal incidence
+    (docs/physics.md section 3, Principled coat), so at normal incidence
     it shows exactly the tint. Principled has no base-IOR adjustment and no
     roughening under the coat: that is the peer's approximation, not ours.
     """
@@ -417,7 +416,7 @@ DEFAULT_BACKENDS = ("osl", "native")
 TRUTH_BACKEND = "osl"
 
 # Render settings per quality. Mode renders are BSDF renders (low noise); the
-# truth is a path-traced shell (DESIGN.md: ~0.14 s per sample at 256^2 and far
+# truth is a path-traced shell (docs/ground_truth.md: ~0.14 s per sample at 256^2 and far
 # noisier), rendered with two seeds for the noise floor and cached.
 # ``trade_samples``: further sample counts of every mode render for the speed/accuracy plot;
 # ``truth_trade_samples``: the truth's own curve (a third, independent seed, cached like the truth).
@@ -438,12 +437,11 @@ QUALITIES = {
 TRUTH_SEEDS = (0, 1)
 TRADE_SEED = 2  # the truth's curve: independent of the two seeds it is compared against
 MODE_BOUNCES = 8  # one convex object in an environment: 8 is far more than its BSDF paths need
-TRUTH_BOUNCES = 32  # light crossing two interfaces of each shell and bouncing inside it (DESIGN.md measured with 32)
+# Light crosses two interfaces of each shell and bounces inside it (docs/ground_truth.md: measured with 32).
+TRUTH_BOUNCES = 32
 MAX_SAMPLES = 1 << 24  # Cycles' limit
-# Cycles' sampling pattern, pinned for every render of the set: Blender 5.0's default is Tabulated
-# Sobol, 5.2's Automatic, which draws other samples -- unpinned, a 5.2 truth differs from the 5.0 one
-# of the same seed like another seed does (measured). Pinned, 5.2.3 renders 5.0.1's truth to an RMSE
-# of 1e-5 (float rounding; seed to seed: 0.056), so the two share cached truths (comparison_keys).
+# Cycles' sampling pattern, as ``render.configure`` pins it for every render (a test holds the two
+# equal; this module is bpy-free): pinned, 5.0 and 5.2 share cached truths (comparison_keys).
 SAMPLING_PATTERN = "TABULATED_SOBOL"
 MAX_RESOLUTION = 8192
 

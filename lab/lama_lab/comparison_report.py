@@ -266,8 +266,9 @@ def report_markdown(records, failures, settings, sheets, total_seconds, blender_
     if truths:
         lines.append("## Ground-truth noise (measured from its two seeds)")
         lines.append("")
-        lines.append("`seed-to-seed RMSE` compares the two truth renders pixel by pixel (the figure DESIGN.md "
-                     "quotes); the floors are what the two-seed average's own noise adds to each error.")
+        lines.append("`seed-to-seed RMSE` compares the two truth renders pixel by pixel (the figure "
+                     "docs/ground_truth.md quotes); the floors are what the two-seed average's own noise adds "
+                     "to each error.")
         lines.append("")
         lines.append("| case | spp per seed | seed-to-seed RMSE | floor RMSE | floor RMSE 4×4 | floor mean-lum. | "
                      "floor FLIP | seconds | cached |")

@@ -34,7 +34,6 @@ from .comparison_stage import (
     ComparisonError,
     build_stage,
     clear_materials,
-    pin_sampling,
     save_stage,
     setup_mode,
     setup_peer,
@@ -55,7 +54,6 @@ __all__ = ["ComparisonError", "TruthCache", "RunResult", "run", "run_truth_task"
 def configure(stage, samples, seed, bounces, resolution, backend=cmp.TRUTH_BACKEND):
     render.configure(stage.scene, backend=cmp.RENDERER[backend], samples=samples,
                      resolution=(resolution, resolution), seed=seed, bounces=bounces)
-    pin_sampling(stage.scene)
 
 
 def render_to(stage, path, samples, seed, bounces, resolution, backend=cmp.TRUTH_BACKEND):

@@ -7,7 +7,7 @@ The stage
     A unit UV sphere, a camera, an environment (a soft sky/ground gradient)
     and one large AREA key light. No sun or point lights: light from a delta
     lamp reaching the base through a *smooth* shell is a caustic path that
-    next-event estimation cannot sample (DESIGN.md, "References that measure
+    next-event estimation cannot sample (docs/ground_truth.md, "References that measure
     accuracy"), so the truth would be missing it. Every light here is hit by
     BSDF sampling too, so the truth is unbiased (and noisy); no shadow
     caustics (MNEE: it halved the mean of a measured truth scene).
@@ -125,7 +125,6 @@ class Stage:
             try:
                 render.configure(self.scene, samples=4, resolution=(resolution, resolution), seed=0,
                                  bounces=1, transparent=True)
-                pin_sampling(self.scene)
                 px, _ = render.render_exr(self.scene, os.path.join(scratch_dir(), "mask.exr"))
             finally:
                 self.scene.render.film_transparent = False
@@ -135,12 +134,6 @@ class Stage:
         return self._masks[key]
 
 
-
-
-def pin_sampling(scene):
-    """Pin what ``render.configure`` leaves to Blender's default and Blender changed between versions:
-    Cycles' sampling pattern (``comparison.SAMPLING_PATTERN``)."""
-    scene.cycles.sampling_pattern = cmp.SAMPLING_PATTERN
 
 
 def _unit_sphere_mesh():

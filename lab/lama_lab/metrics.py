@@ -7,7 +7,7 @@ boolean HxW ``mask`` (True = pixel of the object) that restricts the
 statistic to the object.
 
 Why so many metrics: the geometric ground truth is far noisier than a BSDF
-render (DESIGN.md, "References that measure accuracy": seed-to-seed RMSE
+render (docs/ground_truth.md, "References that measure accuracy": seed-to-seed RMSE
 0.04-0.05 at 1024 spp), so a per-pixel RMSE is dominated by the truth's own
 fireflies. Region means and downsampled images average that noise away, and
 :func:`noise_floor` measures how much of each metric the truth's noise alone
@@ -37,7 +37,7 @@ metric                     definition
 
 FLIP comes from the ``flip_evaluator`` PyPI package. It is a compiled
 extension that links only libstdc++/libgomp and imports no OpenImageIO, so
-(unlike the PyPI OpenImageIO wheel, DESIGN.md "Known quirks") it is safe to
+(unlike the PyPI OpenImageIO wheel, docs/ground_truth.md "Known quirks") it is safe to
 import in a process that imports bpy; it is imported lazily so the rest of
 this module works without it.
 """
@@ -242,7 +242,7 @@ def noise_floor(truth_a, truth_b, mask=None, downsample_factor=DOWNSAMPLE, with_
     not clearly above it differs from the truth by less than the truth's noise.
 
     Returns ``compare``'s dict with each key prefixed ``noise_floor_``, plus
-    ``truth_seed_rmse`` = RMSE(A, B) (the plain seed-to-seed figure DESIGN.md
+    ``truth_seed_rmse`` = RMSE(A, B) (the plain seed-to-seed figure docs/ground_truth.md
     quotes; it is 2x ``noise_floor_rmse``).
     """
     a = rgb(truth_a, "truth seed A")

@@ -18,6 +18,10 @@ import numpy as np
 from lama_layers.blender import engine
 
 BACKENDS = ("osl", "svm", "eevee")
+# Blender 5.0's default is Tabulated Sobol, 5.2's Automatic, which draws other samples: unpinned, a
+# 5.2 render differs from the 5.0 one of the same seed as another seed would (measured). Pinned, 5.2.3
+# renders 5.0.1's truth to an RMSE of 1e-5 (float rounding; seed to seed: 0.056).
+SAMPLING_PATTERN = "TABULATED_SOBOL"
 
 
 class RenderError(RuntimeError):
@@ -44,6 +48,7 @@ def configure(scene, *, backend="osl", samples=16, resolution=(32, 32), seed=0, 
     c.seed = seed
     c.use_animated_seed = False
     c.use_adaptive_sampling = False
+    c.sampling_pattern = SAMPLING_PATTERN
     c.use_denoising = False
     c.max_bounces = bounces
     c.diffuse_bounces = bounces
