@@ -30,25 +30,10 @@ import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [os.path.join(REPO, "addon"), os.path.join(REPO, "lab")]
+from lama_lab import cli  # noqa: E402  (bpy-free, imports no add-on: the add-on is snapshotted first)
 
 SAMPLES = (1, 4096)
 RESOLUTION = (512, 8192)  # below 512 px no pixel wholly on the sphere reaches the 85 degree view
-
-
-def script_argv(argv):
-    """Arguments for this script: after ``--`` when run by Blender, else argv[1:]."""
-    if "--" in argv:
-        return argv[argv.index("--") + 1:]
-    if os.path.basename(argv[0]).lower().startswith("blender"):
-        return []
-    return argv[1:]
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with one line on stderr for any error (no usage dump), exit 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (--help lists the options)\n")
 
 
 def _whole(text):
@@ -89,7 +74,7 @@ def _writable_folder(p, path, option):
 def parse_args(argv):
     from lama_lab import albedo_check as A
 
-    p = _Parser(prog="albedo_check.py", description=__doc__.split("\n")[0])
+    p = cli.Parser(prog="albedo_check.py", description=__doc__.split("\n")[0])
     p.add_argument("--out", default=os.path.join(REPO, "out", "albedo_check"), help="output folder")
     p.add_argument("--modes", default="all", help=f"comma-separated modes ({','.join(A.MODES)}) or all")
     p.add_argument("--backend", default="osl,native", help="comma-separated backends (osl, native) or all")
@@ -156,7 +141,7 @@ def snapshot_addon(scratch):
 
 
 def main(argv):
-    argv = script_argv(argv)
+    argv = cli.script_args(argv, __file__)
     scratch = tempfile.mkdtemp(prefix="lama_albedo_")
     try:
         source = snapshot_addon(scratch)

@@ -13,14 +13,12 @@ import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [os.path.join(ROOT, "addon"), os.path.join(ROOT, "lab")]
-if "--" in sys.argv:  # blender -b -P scripts/benchmark_modes.py -- ARGS
-    sys.argv = [sys.argv[0]] + sys.argv[sys.argv.index("--") + 1:]
 
 # isort: split
 import bpy
 
 import lama_layers
-from lama_lab import benchmark
+from lama_lab import benchmark, cli
 
 
 def main(argv=None):
@@ -30,7 +28,7 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--only", nargs="+", help="variants to time (default: all)")
     parser.add_argument("--json", help="write the figures here")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(cli.script_args(sys.argv, __file__) if argv is None else argv)
     if args.samples < 2 or args.repeats < 1:
         parser.error("--samples must be at least 2 and --repeats at least 1")
     lama_layers.register()

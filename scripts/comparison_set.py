@@ -41,25 +41,11 @@ except ImportError:
     if os.path.isdir(_venv):
         sys.path.append(_venv)
 
+from lama_lab import cli  # noqa: E402  (bpy-free)
+
 COMMITTED_CACHE = os.path.join(REPO, "blend_files", "truth_cache")
 DEFAULT_CACHE = os.path.join(REPO, "build", "truth_cache")
 STAGE_BLEND = os.path.join(REPO, "blend_files", "comparison_stage.blend")
-
-
-def script_argv(argv):
-    """Arguments for this script: after ``--`` when run by Blender, else argv[1:]."""
-    if "--" in argv:
-        return argv[argv.index("--") + 1:]
-    if os.path.basename(argv[0]).lower().startswith("blender"):
-        return []  # blender -P script.py with no "--": no script arguments
-    return argv[1:]
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with one line on stderr for any error (no usage dump), exit 2."""
-
-    def error(self, message):
-        self.exit(2, f"{self.prog}: error: {message} (--help lists the options)\n")
 
 
 def _list(text):
@@ -119,7 +105,7 @@ def parse_args(argv):
     from lama_lab import comparison as cmp
     from lama_lab import comparison_plan as plan
 
-    p = _Parser(prog="comparison_set.py", description=__doc__.split("\n\n")[0])
+    p = cli.Parser(prog="comparison_set.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--out", default=os.path.join(REPO, "out", "comparison"),
                    help="output folder (default out/comparison)")
     p.add_argument("--quality", choices=list(cmp.QUALITIES), default="preview",
@@ -209,7 +195,7 @@ def parse_args(argv):
 
 
 def main(argv):
-    args, settings = parse_args(script_argv(argv))
+    args, settings = parse_args(cli.script_args(argv, __file__))
     from lama_lab import comparison_scratch
 
     # SIGTERM/SIGHUP (a farm cancelling the task, a closed terminal): remove the scratch folder and

@@ -15,7 +15,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [os.path.join(ROOT, "addon"), os.path.join(ROOT, "lab")]
 
-from lama_lab.lookdev_plan import script_args  # noqa: E402  (bpy-free)
+from lama_lab.cli import script_args  # noqa: E402  (bpy-free)
 
 
 def main(argv=None):

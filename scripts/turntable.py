@@ -22,6 +22,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXIT_OK, EXIT_BAD_INPUT, EXIT_RENDER_FAILED = 0, 2, 3
 sys.path[:0] = [p for p in (os.path.join(REPO, "addon"), os.path.join(REPO, "lab")) if p not in sys.path]
 
+from lama_lab import cli  # noqa: E402  (bpy-free)
 from lama_lab import lookdev_plan as plan  # noqa: E402  (bpy-free)
 
 EPILOG = """\
@@ -247,7 +248,7 @@ def main(argv=None):
         if hasattr(stream, "reconfigure"):
             stream.reconfigure(errors="backslashreplace")
     parser = make_parser()
-    args = parser.parse_args(plan.script_args(sys.argv if argv is None else argv, __file__))
+    args = parser.parse_args(cli.script_args(sys.argv if argv is None else argv, __file__))
     from lama_layers.core.specs import SpecError
 
     previous = signal.signal(signal.SIGTERM, _on_signal)

@@ -11,9 +11,9 @@ import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
+from lama_lab import cli, metrics, sheets
 from lama_lab import comparison as cmp
 from lama_lab import comparison_report as report
-from lama_lab import metrics, sheets
 from lama_layers.core import specs
 
 SCRIPT = os.path.join(REPO, "scripts", "comparison_set.py")
@@ -194,7 +194,7 @@ def test_10b_findings_and_backend_comparison_stay_within_a_backend():
 @pytest.mark.unit
 def test_11_progress_estimates_remaining_time():
     lines = []
-    p = cmp.Progress([("truth", 1000), ("truth", 0), ("osl", 10), ("eevee", 10), ("osl", 25)], lines.append)
+    p = cli.Progress([("truth", 1000), ("truth", 0), ("osl", 10), ("eevee", 10), ("osl", 25)], lines.append)
     p.finish(0, p.OVERHEAD + 10.0, "truth")
     assert p.rate("truth") == pytest.approx(0.01)
     p.finish(1, 0.0, "cached truth", counted=False)  # no work: costs nothing, changes no rate
@@ -206,7 +206,7 @@ def test_11_progress_estimates_remaining_time():
     assert p.remaining(3) == pytest.approx(2 * p.OVERHEAD + p.PRIOR["eevee"] * 10 + 0.1 * 25)
     # A job of several render calls pays the fixed cost of each; its measured total, not its main render,
     # teaches the rate.
-    q = cmp.Progress([("native", 10, 3), ("native", 10, 3)], lines.append)
+    q = cli.Progress([("native", 10, 3), ("native", 10, 3)], lines.append)
     assert q.remaining(1) == pytest.approx(3 * q.OVERHEAD + q.PRIOR["mode"] * 10)
     q.finish(0, 1.0, "native", total=3 * q.OVERHEAD + 2.0)
     assert q.rate("native") == pytest.approx(0.2) and "native: 1.0 s" in lines[-1]
@@ -219,10 +219,11 @@ def test_14_script_argv_for_blender_and_python():
     spec = importlib.util.spec_from_file_location("comparison_set", SCRIPT)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    assert mod.script_argv(["/opt/blender/blender", "-b", "--python-exit-code", "1", "-P", SCRIPT, "--", "--ci"]) \
+    args = mod.cli.script_args
+    assert args(["/opt/blender/blender", "-b", "--python-exit-code", "1", "-P", SCRIPT, "--", "--ci"], SCRIPT) \
         == ["--ci"]
-    assert mod.script_argv([SCRIPT, "--ci", "--out", "x"]) == ["--ci", "--out", "x"]
-    assert mod.script_argv(["blender", "-b", "-P", SCRIPT]) == []
+    assert args([SCRIPT, "--ci", "--out", "x"], SCRIPT) == ["--ci", "--out", "x"]
+    assert args(["blender", "-b", "-P", SCRIPT], SCRIPT) == []
 
 
 @pytest.mark.unit

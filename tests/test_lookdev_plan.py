@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from lama_lab import images
+from lama_lab import cli, images
 from lama_lab import lookdev_plan as plan
 from lama_lab import lookdev_state as state
 
@@ -86,16 +86,18 @@ def test_03_studio_lights_are_found_by_name_and_bad_hdris_refused(tmp_path):
 @pytest.mark.unit
 def test_04_argv_after_double_dash_and_progress():
     script = "/x/scripts/turntable.py"
-    assert plan.script_args(["blender", "-b", "-P", script, "--", "--frames", "3"], script) == ["--frames", "3"]
-    assert plan.script_args([script, "--frames", "3"], script) == ["--frames", "3"]
-    assert plan.script_args([script, "--", "--frames", "3"], script) == ["--frames", "3"]
-    assert plan.script_args(["blender", "-b", "-P", script], script) == []
+    assert cli.script_args(["blender", "-b", "-P", script, "--", "--frames", "3"], script) == ["--frames", "3"]
+    assert cli.script_args([script, "--frames", "3"], script) == ["--frames", "3"]
+    assert cli.script_args([script, "--", "--frames", "3"], script) == ["--frames", "3"]
+    assert cli.script_args(["blender", "-b", "-P", script], script) == []
     now = [0.0]
-    progress = plan.Progress(4, clock=lambda: now[0])
+    progress = cli.Progress(4, clock=lambda: now[0])  # four equal jobs: the mean time per job
     now[0] = 10.0
-    assert progress.tick() == "elapsed 0:10, remaining ~0:30"
+    assert progress.record(0, 10.0) == "elapsed 0:10, remaining ~0:30"
+    now[0] = 40.0
+    assert progress.record(1, 30.0) == "elapsed 0:40, remaining ~0:40"
     now[0] = 3700.0
-    assert progress.tick(3) == "elapsed 1:01:40, remaining ~0:00"
+    assert progress.record(3, 3660.0) == "elapsed 1:01:40, remaining ~0:00"
     assert plan.frames_text([5, 1, 2, 3, 7]) == "frames 1-3,5,7 (5)"
     assert plan.frames_text([]) == "nothing"
     assert plan.pick_frames(range(1, 9), 4) == [1, 3, 5, 7]

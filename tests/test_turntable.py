@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lama_lab import images
+from lama_lab import cli, images
 from lama_lab import lookdev_plan as plan
 
 from .helpers import import_script
@@ -599,10 +599,10 @@ def test_22_bad_input_in_a_process_is_one_line_without_traceback(bad_files):
 def test_23_arguments_after_double_dash_are_the_scripts():
     """``blender -b -P turntable.py -- ARGS`` and ``python turntable.py ARGS`` both reach argparse."""
     script = import_script("turntable")  # the script imports bpy only inside main()
-    assert plan.script_args(["blender", "-b", "-P", str(SCRIPT), "--", "--frames", "3"], script.__file__) == \
+    assert cli.script_args(["blender", "-b", "-P", str(SCRIPT), "--", "--frames", "3"], script.__file__) == \
         ["--frames", "3"]
-    assert plan.script_args([str(SCRIPT), "--frames", "3"], script.__file__) == ["--frames", "3"]
-    assert plan.script_args(["blender", "-b", "-P", str(SCRIPT)], script.__file__) == []
+    assert cli.script_args([str(SCRIPT), "--frames", "3"], script.__file__) == ["--frames", "3"]
+    assert cli.script_args(["blender", "-b", "-P", str(SCRIPT)], script.__file__) == []
     assert os.path.basename(script.REPO) == REPO.name
     args = script.make_parser().parse_args(["--spec", "x.json", "--resolution=", "--samples=", "--hdri=",
                                             "--hdri-rotation=", "--camera=", "--passes=no", "--light-spin=yes"])

@@ -35,7 +35,6 @@ would pick for the same material without this add-on.
 
 import dataclasses
 import math
-import time
 from dataclasses import dataclass
 
 from lama_layers.core import specs
@@ -547,53 +546,3 @@ def truth_key(description):
 
 
 # -- progress ----------------------------------------------------------------------
-
-
-class Progress:
-    """Per-render progress line with elapsed time and a remaining estimate.
-
-    Each job is ``(kind, work)`` or ``(kind, work, calls)``: estimated as calls x OVERHEAD +
-    rate(kind) x work, work being samples x pixels and calls its render calls (default 1),
-    with one rate per kind ("truth", or a backend: "osl", "native", "eevee"), each the
-    measured mean so far (a prior until the first of its kind finishes). Cached truths are
-    jobs of zero work and cost nothing. Measured here (2 shared cores, OSL): a render call
-    costs 1-2 s before its first sample (sync, OSL compile), a 64^2 truth sample
-    0.013-0.035 s; EEVEE on a software OpenGL ~4 s per call and ~1 s per 64^2 sample.
-    """
-
-    OVERHEAD = 1.5
-    PRIOR = {"truth": 0.035 / (64 * 64), "mode": 0.004 / (64 * 64), "eevee": 1.0 / (64 * 64)}
-
-    def __init__(self, jobs, log):
-        self.jobs = [tuple(j) + (1,) * (3 - len(j)) for j in jobs]  # (kind, samples*pixels, calls)
-        self.log = log
-        self.done = 0
-        self.start = time.perf_counter()
-        self.spent = {}  # kind -> [seconds past overhead, work]
-
-    def rate(self, kind):
-        s, w = self.spent.get(kind, (0.0, 0.0))
-        return s / w if w > 0 else self.PRIOR.get(kind, self.PRIOR["mode"])
-
-    def remaining(self, start):
-        """Estimated seconds of jobs[start:]."""
-        return sum(c * self.OVERHEAD + self.rate(k) * w for k, w, c in self.jobs[start:] if w > 0)
-
-    def finish(self, index, seconds, label, counted=True, total=None):
-        """Job ``index`` is done; ``seconds`` is shown, ``total`` (default: ``seconds``) is what it took."""
-        kind, work, calls = self.jobs[index]
-        total = seconds if total is None else total
-        if counted and total > 0 and work > 0:
-            spent = self.spent.setdefault(kind, [0.0, 0.0])
-            spent[0] += max(0.0, total - calls * self.OVERHEAD)
-            spent[1] += work
-        self.done += 1
-        elapsed = time.perf_counter() - self.start
-        self.log(f"[{self.done}/{len(self.jobs)}] {label}: {seconds:.1f} s   elapsed {hms(elapsed)}"
-                 f"   remaining ~{hms(self.remaining(index + 1))}")
-
-
-def hms(s):
-    """Seconds as m:ss (or h:mm:ss)."""
-    s = int(round(s))
-    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"

@@ -23,10 +23,10 @@ import numpy as np
 
 from lama_layers.core import specs
 
+from . import cli, images, metrics, render, sheets, tradeplot
 from . import comparison as cmp
 from . import comparison_plan as plan
 from . import comparison_report as report
-from . import images, metrics, render, sheets, tradeplot
 from .comparison_cache import TruthCache, truth_description
 from .comparison_scratch import remove_scratch, scratch_dir
 from .comparison_stage import (
@@ -595,7 +595,7 @@ def run(out_dir, settings, cache_dir=None, read_cache_dirs=(), log=print, stage_
 
             for case in modes:
                 jobs += [work(b, case) for _m in settings.modes for b in settings.backends]
-            progress = cmp.Progress(jobs, log)
+            progress = cli.Progress(jobs, log)
             state = {"job": 0}
 
             def done(seconds, kind_or_cached, label, total=None):

@@ -42,7 +42,7 @@ import bpy
 from lama_layers import api
 
 from . import comparison as cmp
-from . import render
+from . import meshes, render
 from .comparison_scratch import scratch_dir
 
 STAGE_VERSION = 4
@@ -136,23 +136,6 @@ class Stage:
 
 
 
-def _unit_sphere_mesh():
-    import bmesh  # here, not at the top: the bpy wheel makes bmesh importable only once bpy is
-
-    sp = STAGE["sphere"]
-    mesh = bpy.data.meshes.new("Lama Sphere")
-    bm = bmesh.new()
-    try:
-        bmesh.ops.create_uvsphere(bm, u_segments=sp["segments"], v_segments=sp["rings"], radius=sp["radius"])
-        for f in bm.faces:
-            f.smooth = True
-        bm.to_mesh(mesh)
-    finally:
-        bm.free()
-    mesh.materials.append(None)
-    return mesh
-
-
 def _look_at(obj, target):
     from mathutils import Vector
 
@@ -201,7 +184,9 @@ def build_stage(fresh=True):
         bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
     scene.name = SCENE_NAME
-    mesh = _unit_sphere_mesh()
+    sp = STAGE["sphere"]
+    mesh = meshes.uv_sphere("Lama Sphere", sp["radius"], sp["segments"], sp["rings"])
+    mesh.materials.append(None)
 
     def add(name, scale=1.0):
         obj = bpy.data.objects.new(name, mesh)

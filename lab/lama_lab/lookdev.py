@@ -31,6 +31,7 @@ import numpy as np
 
 from . import images, render, sheets
 from . import lookdev_state as state
+from .cli import Progress
 from .lookdev_plan import (  # noqa: F401  (re-exported: the lookdev API)
     DEFAULT_SHEET_PASSES,
     EXR_PASSES,
@@ -41,7 +42,6 @@ from .lookdev_plan import (  # noqa: F401  (re-exported: the lookdev API)
     VIEW_LAYER,
     InputError,
     Job,
-    Progress,
     RenderFailed,
     Settings,
     angle_label,
@@ -343,7 +343,8 @@ def render_spin(stage, job, out_dir, ctx, spin, tmp, todo, log=print):
     if not todo:
         return 0
     progress = Progress(len(todo))
-    for frame, why in todo.items():
+    for index, (frame, why) in enumerate(todo.items()):
+        started = time.perf_counter()
         if why != "overwrite" and not why.startswith("missing"):
             log(f"{tag} frame {frame}: re-render ({why})")
         stage.spin(settings.angle(frame), spin)
@@ -358,7 +359,8 @@ def render_spin(stage, job, out_dir, ctx, spin, tmp, todo, log=print):
         if settings.exr:
             images.write_exr(pixels, paths.exr(frame), meta)
         images.write_linear_png(np.nan_to_num(pixels, nan=0.0, posinf=1.0, neginf=0.0), paths.png(frame), meta)
-        log(f"{tag} frame {frame}/{settings.frames} rendered in {seconds:.1f} s | {progress.tick()}")
+        log(f"{tag} frame {frame}/{settings.frames} rendered in {seconds:.1f} s | "
+            f"{progress.record(index, time.perf_counter() - started)}")
     return len(todo)
 
 

@@ -10,7 +10,6 @@ the subject turned by ``360 * (i - 1) / n`` degrees, so the loop is seamless.
 
 import math
 import os
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -539,44 +538,3 @@ def angle_label(frame, frames):
 
 
 # -- progress and argv ---------------------------------------------------------------------------------------------
-
-
-class Progress:
-    """Elapsed time and a remaining estimate from the mean time per unit of work done so far.
-
-    ``total`` is the work to do (frames, or any weights passed to ``tick``).
-    """
-
-    def __init__(self, total, clock=time.perf_counter):
-        self.total = total
-        self.done = 0
-        self.clock = clock
-        self.start = clock()
-
-    def tick(self, work=1):
-        self.done += work
-        elapsed = self.clock() - self.start
-        left = elapsed / self.done * max(0, self.total - self.done) if self.done else 0.0
-        return f"elapsed {hms(elapsed)}, remaining ~{hms(left)}"
-
-
-def hms(seconds):
-    """Seconds as m:ss (or h:mm:ss)."""
-    seconds = int(round(seconds))
-    h, rest = divmod(seconds, 3600)
-    m, s = divmod(rest, 60)
-    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
-
-
-def script_args(argv, script):
-    """The arguments meant for ``script``, however it was started.
-
-    ``blender -b -P script.py -- ARGS`` and ``python script.py [--] ARGS``: after ``--`` if
-    present, else everything after the script; ``blender -b -P script.py`` alone has none (the
-    rest are Blender's own).
-    """
-    if "--" in argv:
-        return argv[argv.index("--") + 1:]
-    if argv and os.path.abspath(argv[0]) == os.path.abspath(script):
-        return argv[1:]
-    return []

@@ -31,6 +31,7 @@ import bmesh
 from mathutils import Vector
 
 from .lookdev_plan import SPINS, InputError, RenderFailed, cylinder_points, fit_camera
+from .meshes import uv_sphere
 
 STAGE_NAME = "lama_lookdev"
 
@@ -155,7 +156,7 @@ def build_stage(scene, material=None, look=None):
 
     # Reference spheres front right, side by side so neither hides the other.
     r = REF_RADIUS
-    grey = _link(coll, "lama_grey_18", _sphere_mesh(".lama_lookdev_ref_sphere", r))
+    grey = _link(coll, "lama_grey_18", uv_sphere(".lama_lookdev_ref_sphere", r))
     grey.location = (*GREY_XY, r)
     grey.data.materials.append(_diffuse_material(".lama_lookdev_grey18", (0.18, 0.18, 0.18)))
     chrome = bpy.data.objects.new("lama_chrome", grey.data.copy())
@@ -290,12 +291,6 @@ def _bm_to_mesh(bm, name, smooth=True):
     return mesh
 
 
-def _sphere_mesh(name, radius, segments=48, rings=24):
-    bm = bmesh.new()
-    bmesh.ops.create_uvsphere(bm, u_segments=segments, v_segments=rings, radius=radius)
-    return _bm_to_mesh(bm, name)
-
-
 def _box_mesh(name, lo, hi):
     bm = bmesh.new()
     bmesh.ops.create_cube(bm, size=1.0)
@@ -351,7 +346,7 @@ def _shader_ball(scene, coll):
     The octant faces the camera at 0 degrees so the first frame shows the
     cavity; the spin then shows it from the side and hides it behind.
     """
-    ball = _link(coll, "lama_shader_ball", _sphere_mesh(".lama_lookdev_ball_src", BALL_RADIUS, 96, 48))
+    ball = _link(coll, "lama_shader_ball", uv_sphere(".lama_lookdev_ball_src", BALL_RADIUS, 96, 48))
     ball.location = (0.0, 0.0, BALL_Z)
     # Cut planes sit just off the sphere's centre and poles so the boolean
     # never meets coplanar or degenerate faces.

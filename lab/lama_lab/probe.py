@@ -14,6 +14,7 @@ import bpy
 import numpy as np
 
 from . import render
+from .meshes import uv_sphere
 
 
 def _clear_scene(scene):
@@ -25,10 +26,9 @@ def build(scene, material, kind="furnace", resolution=32, samples=16, seed=0, wo
     _clear_scene(scene)
     render.configure(scene, backend=backend, samples=samples, resolution=(resolution, resolution), seed=seed,
                      film_filter=0.01)
-    mesh = bpy.data.meshes.new("lama_probe")
+    mesh = uv_sphere("lama_probe", 1.0, 128, 64)
     obj = bpy.data.objects.new("lama_probe", mesh)
     scene.collection.objects.link(obj)
-    _uv_sphere(mesh, 128, 64)
     mesh.materials.append(material)
 
     cam = bpy.data.cameras.new("lama_probe_cam")
@@ -55,32 +55,6 @@ def build(scene, material, kind="furnace", resolution=32, samples=16, seed=0, wo
         lo.rotation_euler = (math.pi / 2, 0.0, 0.0)
         scene.collection.objects.link(lo)
     return obj
-
-
-def _uv_sphere(mesh, segments, rings):
-    """A smooth-shaded unit UV sphere built without bpy.ops (works in any context)."""
-    verts = [(0.0, 0.0, 1.0)]
-    for i in range(1, rings):
-        th = math.pi * i / rings
-        for j in range(segments):
-            ph = 2 * math.pi * j / segments
-            verts.append((math.sin(th) * math.cos(ph), math.sin(th) * math.sin(ph), math.cos(th)))
-    verts.append((0.0, 0.0, -1.0))
-    faces = []
-    for j in range(segments):
-        faces.append((0, 1 + j, 1 + (j + 1) % segments))
-    for i in range(rings - 2):
-        a, b = 1 + i * segments, 1 + (i + 1) * segments
-        for j in range(segments):
-            j2 = (j + 1) % segments
-            faces.append((a + j, b + j, b + j2, a + j2))
-    last = len(verts) - 1
-    a = 1 + (rings - 2) * segments
-    for j in range(segments):
-        faces.append((a + j, last, a + (j + 1) % segments))
-    mesh.from_pydata(verts, [], faces)
-    mesh.shade_smooth()
-    mesh.update()
 
 
 def cos_view(resolution):
