@@ -107,6 +107,9 @@ BAD_VALUES = [
     (lambda: api.diffuse(roughness=float("nan")), "diffuse.roughness", "finite"),
     (lambda: api.dielectric(ior=0.5), "dielectric.ior", "[1, 3]"),
     (lambda: api.layer(api.dielectric(), "gold"), "layer.base", "material spec"),
+    (lambda: api.diffuse(colour=(1, 1, 1)), "diffuse", "unknown keyword 'colour'; valid keywords are color,"),
+    (lambda: api.layer(api.dielectric(), api.diffuse(), thickness=1), "layer", "valid keywords are top, base,"),
+    (lambda: api.conductor(0.1, 2, 3, 4, 5, 6, 7, 8, 9, 10), "conductor", "at most 9 values"),
 ]
 
 

@@ -34,9 +34,9 @@ dielectric = Dielectric
 bump = Bump
 
 
-def layer(top, base, mode="AUTO", top_mix=1.0, top_thickness=0.0):
+def layer(top, base, mode="AUTO", top_mix=1.0, top_thickness=0.0, **unknown):
     """A Lama Layer spec: ``top`` over ``base`` in ``mode`` (AUTO, FRESNEL_BLEND, ROUGH_COATING, SMOOTH_COATING)."""
-    return Layer(top=top, base=base, mode=mode, top_mix=top_mix, top_thickness=top_thickness)
+    return Layer(top=top, base=base, mode=mode, top_mix=top_mix, top_thickness=top_thickness, **unknown)
 
 
 OUTSIDE_IOR = (1.0, 3.0)

@@ -178,6 +178,19 @@ def _spec_class(nodedef, base, name):
     cls = dataclasses.make_dataclass(name, fields, bases=(base,), frozen=True,
                                      namespace={"NODEDEF": nodedef, "__doc__": doc})
     cls.__module__ = __name__
+    known = [f[0] for f in fields]
+    init = cls.__init__
+
+    def __init__(self, *args, **kwargs):  # a misspelt keyword is a SpecError naming the valid ones
+        unknown = sorted(set(kwargs) - set(known))
+        if unknown:
+            raise SpecError(f"{nodedef.kind}: unknown keyword {unknown[0]!r}; valid keywords are {', '.join(known)}")
+        if len(args) > len(known):
+            raise SpecError(f"{nodedef.kind}: at most {len(known)} values ({', '.join(known)}), got {len(args)}")
+        init(self, *args, **kwargs)
+
+    __init__.__doc__ = init.__doc__
+    cls.__init__ = __init__
     return cls
 
 
