@@ -45,7 +45,7 @@ from . import comparison as cmp
 from . import meshes, render
 from .comparison_scratch import scratch_dir
 
-STAGE_VERSION = 4
+STAGE_VERSION = 5  # 5: the sphere from meshes.uv_sphere (vertex lists), not bmesh
 # Shell thickness relative to the sphere radius. The Lama renders use a sphere
 # of the outer shell's size, so the truth's base sits this much deeper.
 # Measured (64^2, gold, IOR 1 = no interface, so truth and mode should agree):
