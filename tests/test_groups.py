@@ -130,6 +130,20 @@ def test_06_a_broken_shader_leaves_the_groups_intact(blender, monkeypatch):
     assert not [g for g in blender.data.node_groups if g.name.endswith(".building")]
 
 
+def test_06b_compiling_leaves_no_folder_behind(blender, monkeypatch, tmp_path):
+    """Each compile works in a lama_osl_* folder and removes it, whether the shader compiles or not
+    (the first build left 340 of them in a day)."""
+    import tempfile
+
+    from lama_layers.blender import osl
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    assert osl.compile_source("shader ok(output color c = 1) { c = 0.5; }", "ok")
+    with pytest.raises(osl.OSLCompileError):
+        osl.compile_source("shader broken( {", "broken")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_07_add_menu_lists_every_node(blender):
     from lama_layers.blender import ui
 
