@@ -60,17 +60,6 @@ def _choices(p, option, text, valid, upper=False):
     return tuple(out)
 
 
-def _writable_folder(p, path, option):
-    if os.path.exists(path) and not os.path.isdir(path):
-        p.error(f"{option} {path}: is a file, not a folder")
-    try:
-        os.makedirs(path, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".lama_write_test_"):
-            pass
-    except OSError as e:
-        p.error(f"{option} {path}: cannot write there ({e.strerror or e})")
-
-
 def parse_args(argv):
     from lama_lab import albedo_check as A
 
@@ -103,7 +92,7 @@ def parse_args(argv):
         if not 1 <= n <= n_table:
             p.error(f"--slabs {n} is out of range (1 to {n_table}, or all)")
         args.slabs = n
-    _writable_folder(p, os.path.abspath(args.out), "--out")
+    p.writable_folder(os.path.abspath(args.out), "--out")
     return args
 
 

@@ -27,7 +27,6 @@ import dataclasses
 import os
 import signal
 import sys
-import tempfile
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [os.path.join(REPO, "addon"), os.path.join(REPO, "lab")]
@@ -87,18 +86,6 @@ def _opt_int(text):
         return int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-
-
-def _writable_folder(p, path, option):
-    """Fail (exit 2) unless ``path`` is, or can be made, a folder this process can write in."""
-    if os.path.exists(path) and not os.path.isdir(path):
-        p.error(f"{option} {path}: is a file, not a folder")
-    try:
-        os.makedirs(path, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path, prefix=".lama_write_test_"):
-            pass
-    except OSError as e:
-        p.error(f"{option} {path}: cannot write there ({e.strerror or e})")
 
 
 def parse_args(argv):
@@ -188,9 +175,9 @@ def parse_args(argv):
         args.cases = plan.select_cases(settings, args.only)
     except cmp.SpecError as e:
         p.error(str(e))
-    _writable_folder(p, os.path.abspath(args.out), "--out")
+    p.writable_folder(os.path.abspath(args.out), "--out")
     if not args.no_cache:
-        _writable_folder(p, os.path.abspath(args.cache_dir), "--cache-dir")
+        p.writable_folder(os.path.abspath(args.cache_dir), "--cache-dir")
     return args, settings
 
 

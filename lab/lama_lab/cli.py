@@ -3,6 +3,7 @@ parser whose errors are one line, and durations as text."""
 
 import argparse
 import os
+import tempfile
 import time
 
 
@@ -25,6 +26,17 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (--help lists the options)\n")
+
+    def writable_folder(self, path, option):
+        """Fail (exit 2) unless ``path`` is, or can be made, a folder this process can write in."""
+        if os.path.exists(path) and not os.path.isdir(path):
+            self.error(f"{option} {path}: is a file, not a folder")
+        try:
+            os.makedirs(path, exist_ok=True)
+            with tempfile.NamedTemporaryFile(dir=path, prefix=".lama_write_test_"):
+                pass
+        except OSError as e:
+            self.error(f"{option} {path}: cannot write there ({e.strerror or e})")
 
 
 def hms(seconds):

@@ -149,22 +149,22 @@ def _read_subimage(inp, path, fmt):
     return px.reshape(spec.height, spec.width, spec.nchannels)
 
 
-def read(path):
-    """Float pixels (HxWxC float32, top row first): linear for an EXR, display values in [0, 1] for a PNG."""
+def _read(path, fmt, dtype):
     inp = _open(path)
     try:
-        return _read_subimage(inp, path, oiio().FLOAT).astype(np.float32, copy=False)
+        return _read_subimage(inp, path, fmt).astype(dtype, copy=False)
     finally:
         inp.close()
+
+
+def read(path):
+    """Float pixels (HxWxC float32, top row first): linear for an EXR, display values in [0, 1] for a PNG."""
+    return _read(path, oiio().FLOAT, np.float32)
 
 
 def read_uint8(path):
     """8-bit pixels (HxWxC uint8) of an 8-bit image, as stored."""
-    inp = _open(path)
-    try:
-        return _read_subimage(inp, path, oiio().UINT8).astype(np.uint8, copy=False)
-    finally:
-        inp.close()
+    return _read(path, oiio().UINT8, np.uint8)
 
 
 def _meta_of(spec):

@@ -371,17 +371,7 @@ def render_frame(scene, tmp, passes, what):
         if not passes:
             pixels, seconds = render.render_exr(scene, path)
             return pixels, seconds, None
-        im = scene.render.image_settings
-        im.media_type = "MULTI_LAYER_IMAGE"
-        im.file_format = "OPEN_EXR_MULTILAYER"
-        im.color_depth = "32"
-        im.exr_codec = "ZIP"
-        scene.render.filepath = path
-        if os.path.exists(path):
-            os.remove(path)
-        start = time.perf_counter()
-        bpy.ops.render.render(write_still=True, scene=scene.name)
-        seconds = time.perf_counter() - start
+        seconds = render.render_still(scene, path, multilayer=True)
         layers = images.read_layers(path)
         combined = layers.get(f"{VIEW_LAYER}.Combined")
         if combined is None:

@@ -461,6 +461,32 @@ def _key_light(coll, rig):
     return key
 
 
+def _world(scene, name, map_resolution):
+    """A new world of ``scene`` whose view direction passes a Mapping node (its rotation turns the
+    environment); returns (node tree, mapping). The importance map's resolution is given: Automatic
+    bakes far finer than a soft environment needs."""
+    world = bpy.data.worlds.new(name)
+    scene.world = world
+    world.cycles.sampling_method = "MANUAL"
+    world.cycles.sample_map_resolution = map_resolution
+    nt = world.node_tree
+    nt.nodes.clear()
+    coord = nt.nodes.new("ShaderNodeTexCoord")
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    mapping.vector_type = "VECTOR"
+    nt.links.new(coord.outputs["Generated"], mapping.inputs["Vector"])
+    return nt, mapping
+
+
+def _background(nt, color, strength):
+    """``color`` (a socket) as the world's background at ``strength``."""
+    bg = nt.nodes.new("ShaderNodeBackground")
+    bg.inputs["Strength"].default_value = strength
+    nt.links.new(color, bg.inputs["Color"])
+    out = nt.nodes.new("ShaderNodeOutputWorld")
+    nt.links.new(bg.outputs["Background"], out.inputs["Surface"])
+
+
 def _gradient_world(scene):
     """Ground / horizon / zenith gradient plus one soft hot spot; returns the Mapping node.
 
@@ -468,19 +494,10 @@ def _gradient_world(scene):
     on the key light's side: it gives the chrome sphere and glossy materials
     a readable reflection and makes an environment spin visible.
     """
-    world = bpy.data.worlds.new(STAGE_NAME)
-    scene.world = world
     # Automatic importance-map resolution took ~1.4 s per frame to bake here
     # (2 cores, OSL); 256 resolves the ~25 degree hot spot and costs ~0.1 s.
-    world.cycles.sampling_method = "MANUAL"
-    world.cycles.sample_map_resolution = 256
-    nt = world.node_tree
-    nt.nodes.clear()
+    nt, mapping = _world(scene, STAGE_NAME, 256)
     links = nt.links
-    coord = nt.nodes.new("ShaderNodeTexCoord")
-    mapping = nt.nodes.new("ShaderNodeMapping")
-    mapping.vector_type = "VECTOR"
-    links.new(coord.outputs["Generated"], mapping.inputs["Vector"])
     norm = nt.nodes.new("ShaderNodeVectorMath")
     norm.operation = "NORMALIZE"
     links.new(mapping.outputs["Vector"], norm.inputs[0])
@@ -519,12 +536,7 @@ def _gradient_world(scene):
     add.inputs["Factor"].default_value = 1.0
     links.new(ramp.outputs["Color"], add.inputs["A"])
     links.new(spot.outputs["Result"], add.inputs["B"])
-
-    bg = nt.nodes.new("ShaderNodeBackground")
-    bg.inputs["Strength"].default_value = 1.0
-    links.new(add.outputs["Result"], bg.inputs["Color"])
-    out = nt.nodes.new("ShaderNodeOutputWorld")
-    links.new(bg.outputs["Background"], out.inputs["Surface"])
+    _background(nt, add.outputs["Result"], 1.0)
     return mapping
 
 
@@ -536,27 +548,13 @@ def _hdri_world(scene, path, strength):
         raise InputError(f"--hdri {path}: Blender cannot load it ({e})") from None
     if image.size[0] < 1 or image.size[1] < 1:
         raise InputError(f"--hdri {path}: Blender cannot read its pixels")
-    world = bpy.data.worlds.new(STAGE_NAME + "_hdri")
-    scene.world = world
     # The importance map resolves the HDRI's sun and windows; its width at most 2048 (or the image's).
-    world.cycles.sampling_method = "MANUAL"
-    world.cycles.sample_map_resolution = int(min(2048, max(256, image.size[0] // 2)))
-    nt = world.node_tree
-    nt.nodes.clear()
-    links = nt.links
-    coord = nt.nodes.new("ShaderNodeTexCoord")
-    mapping = nt.nodes.new("ShaderNodeMapping")
-    mapping.vector_type = "VECTOR"
-    links.new(coord.outputs["Generated"], mapping.inputs["Vector"])
+    nt, mapping = _world(scene, STAGE_NAME + "_hdri", int(min(2048, max(256, image.size[0] // 2))))
     env = nt.nodes.new("ShaderNodeTexEnvironment")
     env.image = image
     env.interpolation = "Linear"
-    links.new(mapping.outputs["Vector"], env.inputs["Vector"])
-    bg = nt.nodes.new("ShaderNodeBackground")
-    bg.inputs["Strength"].default_value = strength
-    links.new(env.outputs["Color"], bg.inputs["Color"])
-    out = nt.nodes.new("ShaderNodeOutputWorld")
-    links.new(bg.outputs["Background"], out.inputs["Surface"])
+    nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+    _background(nt, env.outputs["Color"], strength)
     return mapping
 
 

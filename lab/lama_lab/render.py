@@ -83,18 +83,18 @@ def backend_of(scene):
     return "osl" if scene.cycles.shading_system else "svm"
 
 
-def set_exr_output(scene):
+def set_exr_output(scene, multilayer=False):
     settings = scene.render.image_settings
-    settings.media_type = "IMAGE"
-    settings.file_format = "OPEN_EXR"
+    settings.media_type = "MULTI_LAYER_IMAGE" if multilayer else "IMAGE"
+    settings.file_format = "OPEN_EXR_MULTILAYER" if multilayer else "OPEN_EXR"
     settings.color_depth = "32"
     settings.exr_codec = "ZIP"
 
 
-def render_exr(scene, path):
-    """Render ``scene`` to a float EXR at ``path``; return (pixels RGBA float32 HxWx4, top row first, seconds)."""
+def render_still(scene, path, multilayer=False):
+    """Render ``scene`` to a float EXR (every pass in a multilayer one) at ``path``; return the seconds."""
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    set_exr_output(scene)
+    set_exr_output(scene, multilayer)
     scene.render.filepath = path
     if os.path.exists(path):
         os.remove(path)
@@ -103,6 +103,12 @@ def render_exr(scene, path):
     seconds = time.perf_counter() - start
     if not os.path.isfile(path):
         raise RenderError(f"{path}: the render wrote no image")
+    return seconds
+
+
+def render_exr(scene, path):
+    """Render ``scene`` to a float EXR at ``path``; return (pixels RGBA float32 HxWx4, top row first, seconds)."""
+    seconds = render_still(scene, path)
     return read_exr(path), seconds
 
 

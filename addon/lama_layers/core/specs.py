@@ -300,11 +300,7 @@ def _bump_from_dict(path, value):
     for k in value:
         if k not in known:
             raise SpecError(f"{path}.{k}: unknown key; valid keys are {', '.join(sorted(known))}")
-    bump = object.__new__(Bump)
-    for f in dataclasses.fields(Bump):
-        object.__setattr__(bump, f.name, value.get(f.name, f.default))
-    bump.validate(path)
-    return bump
+    return _construct(Bump, value, path)
 
 
 def load_spec(path):
