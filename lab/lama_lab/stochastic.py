@@ -160,6 +160,7 @@ class Estimate:
     lost: float = 0.0
     seconds: float = 0.0
     integral: tuple | None = None  # brdf_cos with weights: (mean (3,), stderr (3,)) of sum_k weights_k value_k
+    later: np.ndarray | None = None  # brdf_cos with split_base: what leaves after later base visits (K, 3)
 
 
 def _alpha(roughness):
@@ -319,6 +320,8 @@ class _Nee:
     u: np.ndarray  # (K, 3) directions, in the medium above the NEE boundary, pointing up
     s: np.ndarray  # (K, 3) transmission of the stack above, absorption, Jacobian to vacuum
     acc: np.ndarray  # (paths, K, 3) per-path sums
+    # with split_base: what a conductor base sends after its first visit goes here instead (lama_lab.trapped)
+    later: np.ndarray | None = None
 
 
 def connection(stack: Stack, omega_i):
@@ -484,6 +487,21 @@ def _split_top(rng, w, thr, alpha, eta, single, exit_w, rows):
     return wk[np.arange(n), j], thr * (n_stay / k)[:, None], n_stay > 0, gone
 
 
+def _split_base_walk(rng, w, thr, stack, single, nee, rows, visits):
+    """The rough conductor base's micro-walk with next-event estimation into nee.acc on a path's first
+    visit and into nee.later on every later one (rows index the paths and their visit counts)."""
+    res, ok = np.zeros_like(w), np.zeros(len(w), bool)
+    first = visits[rows] == 0
+    for sel, into in ((np.nonzero(first)[0], nee), (np.nonzero(~first)[0], _Nee(nee.u, nee.s, nee.later))):
+        if sel.size:
+            t = thr[sel]
+            res[sel], ok[sel] = _micro_walk(rng, w[sel], t, stack.base_alpha, n_rel=stack.n_rel,
+                                            k_rel=stack.k_rel, single=single, nee=into, rows=rows[sel])
+            thr[sel] = t
+    visits[rows] += 1
+    return res, ok
+
+
 def _walk(stack: Stack, w0, rng, nee: _Nee | None = None, single=False):
     """Walk rays entering the top along w0 (n, 3) (z < 0). Returns (exit weight (n, 3), lost weight (n, 3))."""
     N = len(w0)
@@ -493,6 +511,7 @@ def _walk(stack: Stack, w0, rng, nee: _Nee | None = None, single=False):
     thr = np.ones((N, 3))
     exit_w = np.zeros((N, 3))
     lost = np.zeros((N, 3))
+    visits = np.zeros(N, int)  # base visits per path (split_base)
     B = stack.B
     m_nee = stack.nee_boundary if nee is not None else None
     for _event in range(MAX_EVENTS):
@@ -549,6 +568,8 @@ def _walk(stack: Stack, w0, rng, nee: _Nee | None = None, single=False):
                     ts = ts * _conductor_f(-ws[:, 2], stack.n_rel, stack.k_rel)
                     ws = ws * np.array([1.0, 1.0, -1.0])
                     ok = np.ones(sel.size, bool)
+                elif nee_here is not None and nee_here.later is not None:
+                    ws, ok = _split_base_walk(rng, ws, ts, stack, single, nee_here, rows[sel], visits)
                 else:
                     ws, ok = _micro_walk(rng, ws, ts, stack.base_alpha, n_rel=stack.n_rel, k_rel=stack.k_rel,
                                          single=single, nee=nee_here, rows=rows[sel])
@@ -621,12 +642,15 @@ def albedo(slab: Slab, cos_o, paths=20000, seed=0, multiple_scattering=True) -> 
                     time.perf_counter() - t0)
 
 
-def brdf_cos(slab: Slab, omega_o, omega_i, paths=20000, seed=0, multiple_scattering=True, weights=None) -> Estimate:
+def brdf_cos(slab: Slab, omega_o, omega_i, paths=20000, seed=0, multiple_scattering=True, weights=None,
+             split_base=False) -> Estimate:
     """f(omega_o, omega_i) cos(theta_i) for one view direction omega_o (3,) and exit directions omega_i
     (K, 3) (unit, z > 0; azimuth is free): Estimate with mean, stderr (K, 3). The non-delta part of the
     BSDF (module docstring); a slab whose every boundary is a delta returns zeros. With quadrature
     ``weights`` (K,) over the hemisphere, ``integral`` is the non-delta albedo with its own standard error
-    (the K values of one path are correlated, so it is estimated per path)."""
+    (the K values of one path are correlated, so it is estimated per path). With ``split_base`` (a rough
+    conductor base under smooth coats) ``mean`` is what leaves after the base's first visit and ``later``
+    the mean of what leaves after further visits (``lama_lab.trapped``)."""
     t0 = time.perf_counter()
     stack = flatten(slab)
     wo = np.asarray(omega_o, float) / np.linalg.norm(omega_o)
@@ -639,17 +663,20 @@ def brdf_cos(slab: Slab, omega_o, omega_i, paths=20000, seed=0, multiple_scatter
     q = np.zeros((2, 3))
     wq = None if weights is None else np.asarray(weights, float).reshape(K)
     lost = 0.0
+    later = np.zeros((K, 3))
     batch = max(256, min(BATCH, (1 << 19) // max(K, 1)))
     ss = np.random.SeedSequence(seed)
     for start, child in zip(range(0, paths, batch), ss.spawn((paths + batch - 1) // batch), strict=True):
         n = min(batch, paths - start)
         rng = np.random.Generator(np.random.PCG64(child))
-        nee = _Nee(u, s, np.zeros((n, K, 3)))
+        nee = _Nee(u, s, np.zeros((n, K, 3)), np.zeros((n, K, 3)) if split_base else None)
         if stack.nee_boundary is not None:
             _ew, lw = _walk(stack, np.tile(-wo, (n, 1)), rng, nee=nee, single=not multiple_scattering)
             lost += float(lw.sum())
         total += nee.acc.sum(axis=0)
         total2 += (nee.acc**2).sum(axis=0)
+        if split_base:
+            later += nee.later.sum(axis=0)
         if wq is not None:
             per_path = np.einsum("nkc,k->nc", nee.acc, wq)
             q += [per_path.sum(axis=0), (per_path**2).sum(axis=0)]
@@ -660,7 +687,7 @@ def brdf_cos(slab: Slab, omega_o, omega_i, paths=20000, seed=0, multiple_scatter
         qm = q[0] / paths
         integral = (qm, np.sqrt(np.maximum(q[1] / paths - qm * qm, 0.0) / max(paths - 1, 1)))
     return Estimate(mean, np.sqrt(var / max(paths - 1, 1)), paths, lost / (paths * 3), time.perf_counter() - t0,
-                    integral)
+                    integral, later / paths if split_base else None)
 
 
 def in_plane(theta_deg):

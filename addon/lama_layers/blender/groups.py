@@ -438,9 +438,15 @@ def _native_conductor(b, s, params, x, y):
     # Under a coat (or tinted): a glossy lobe coloured by the Fresnel at the refracted angle.
     color, approximate = b.formula(F.native_conductor, [cos_o, s["view_eta"], n, k, params["tint"], s["coat_tint"],
                                                         s["coated"]], x + 600, y - 350)
+    # ... whose light trapped by the coat widens it (one lobe for both: formulas.native_seen_alpha)
+    rough = b.math("MAXIMUM", params["roughness"], s["roughness_floor"], x + 200, y - 650)
+    fresnel_o = fresnel_view(b, s["view_eta"], nb, x + 200, y - 800)
+    albedo = b.formula(F.conductor_albedo, [n, k, (1.0, 1.0, 1.0)], x + 200, y - 950)
+    share = b.formula(F.trapped_share, [cos_o, fresnel_o, s["view_eta"], rough, albedo], x + 400, y - 700)
+    wide = b.math("SQRT", b.formula(F.native_seen_alpha, [a, share], x + 600, y - 600), None, x + 750, y - 600)
     glossy = b.node("ShaderNodeBsdfAnisotropic", x + 900, y - 300, distribution="MULTI_GGX")
     b.link(color, glossy.inputs["Color"])
-    b.link(r, glossy.inputs["Roughness"])
+    b.link(wide, glossy.inputs["Roughness"])
     b.link(nb, glossy.inputs["Normal"])
     lobe = _mix_shader(b, approximate, exact.outputs[0], glossy.outputs[0], x + 1100, y - 150)
     return _as_top(b, s, s["top_weight"], lobe, x + 1300, y)

@@ -160,6 +160,18 @@ float lama_escape_in_cone(float cos_o, float roughness, float eta)
     return 1.0 / (1.0 + pow(max(lama_alpha(roughness) * (((2.555 * max(eta, 1.0)) * pow(c, 3.3251)) - (16.4692 * log(c))), 0.0), 1.9256));
 }
 
+// Of the lobe a glossy base of this roughness reflects under a smooth coat of relative IOR eta >= 1,
+// seen at cos_o outside (fresnel_o = F(cos_o, eta)): the share P inside the escape cone,
+// P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share T1 = P ((1 - F) x + (1 - F_avg)(1 - x)) that leaves
+// at once (x: the share near the mirror direction, escape_in_cone).
+void lama_cone_escape(float cos_o, float fresnel_o, float eta, float roughness, output float inside_out, output float direct_out)
+{
+    float near = lama_escape_in_cone(cos_o, roughness, eta);
+    float P = ((1.0 - (1.0 / (eta * eta))) * near) + (1.0 / (eta * eta));
+    inside_out = P;
+    direct_out = P * mix(1.0 - lama_fresnel_average(eta), 1.0 - fresnel_o, near);
+}
+
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
 // already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
 // base reflects first (its albedo E is the closure's own).
@@ -188,14 +200,44 @@ color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorpt
     color r_in_4;
     lama_diffuse_exchange(e, absorption_color, x, e_out_3, r_in_4);
     float a = lama_alpha(r_b);
-    float near = lama_escape_in_cone(cos_o, r_b, e);
-    float P = ((1.0 - (1.0 / (e * e))) * near) + (1.0 / (e * e));
-    float T1 = P * mix(1.0 - lama_fresnel_average(e), 1.0 - F, near);
+    float inside_5;
+    float direct_6;
+    lama_cone_escape(cos_o, F, e, r_b, inside_5, direct_6);
     color e_tau2 = E * tau2;
     color K = e_out_3 * (0.5 + (((0.5 * a) * a) / ((a * a) + 0.048)));
-    color w_lobe = (tau2 * (T1 + ((P - T1) * ((e_tau2 * T1) / max(1.0 - (e_tau2 * (1.0 - T1)), 1e-06))))) + ((tau * (1.0 - P)) * ((E * K) / max(1.0 - (E * ((r_in_4 + e_out_3) - K)), 1e-06)));
+    color w_lobe = (tau2 * (direct_6 + ((inside_5 - direct_6) * ((e_tau2 * direct_6) / max(1.0 - (e_tau2 * (1.0 - direct_6)), 1e-06))))) + ((tau * (1.0 - inside_5)) * ((E * K) / max(1.0 - (E * ((r_in_4 + e_out_3) - K)), 1e-06)));
     color w_diffuse = (tau * e_out_3) / max(1.0 - (E * r_in_4), 1e-06);
     return mix(w_lobe, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
+}
+
+// Share of a glossy base's light under a coat of relative IOR eta that leaves only after further
+// bounces on the base -- returned by the coat's Fresnel inside the cone or trapped by total internal
+// reflection beyond it (coating_weight's terms, without absorption): (P - T1) again + (1 - P) trapped
+// over all of it. Each further bounce spreads the light by the base's slopes once more, so it leaves
+// in a wider lobe around the same mirror direction (trapped_alpha) where coating_weight's total puts
+// all of it in the first lobe. Without absorption diffuse_exchange's e_out is the hemispherical
+// transmittance from inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out. 0 at eta = 1.
+color lama_trapped_share(float cos_o, float fresnel_o, float eta, float roughness, color albedo)
+{
+    float e = max(eta, 1.0);
+    color E = clamp(albedo, 0.0, 1.0);
+    float inside_7;
+    float direct_8;
+    lama_cone_escape(cos_o, clamp(fresnel_o, 0.0, 1.0), e, roughness, inside_7, direct_8);
+    float a = lama_alpha(clamp(roughness, 0.0, 1.0));
+    float K = ((1.0 - lama_fresnel_average(e)) / (e * e)) * (0.5 + (((0.5 * a) * a) / ((a * a) + 0.048)));
+    color multi = ((inside_7 - direct_8) * ((E * direct_8) / max(1.0 - (E * (1.0 - direct_8)), 1e-06))) + ((1.0 - inside_7) * ((E * K) / max(1.0 - (E * (1.0 - K)), 1e-06)));
+    return multi / max(direct_8 + multi, 1e-06);
+}
+
+// GGX alpha of the lobe the trapped light leaves in, from the first lobe's (seen_alpha): twice as
+// wide -- it bounces about four times, and the slope variances add -- saturating toward 1,
+// 2a / (1 + (2a)^3)^(1/3). Fitted to the random walk's later-bounce lobe (lab/lama_lab/trapped.py:
+// rough gold under IOR 1.5-3, roughness 0.2-0.6, views 0-55 degrees).
+float lama_trapped_alpha(float seen_alpha)
+{
+    float a2 = 2.0 * max(seen_alpha, 0.0);
+    return min(a2 / pow(1.0 + ((a2 * a2) * a2), 0.3333333333333333), 1.0);
 }
 
 // Roughness a rough top of relative IOR eta gives the base it covers, seen from outside
@@ -366,6 +408,14 @@ void lama_native_conductor(float cos_o, float view_eta, color n, color k, color 
     color ch = clamp(tint, 0.0, 1.0);
     color_out = (clamp(tint, 0.0, 1.0) * coat_tint) * (((1.0 - lama_conductor_albedo(n, k, color(1.0))) * ((m2 * m2) * m)) + lama_conductor_albedo(n, k, color(1.0)));
     approximate_out = max(clamp(coated, 0.0, 1.0), (3.0 - (ch[0] + ch[1] + ch[2])) > 1e-06);
+}
+
+// The native conductor's one lobe under a coat: its alpha moved toward the trapped light's
+// (trapped_alpha) by the mean trapped share -- a second closure would cost every native render and
+// EEVEE's closure budget; the OSL implementation emits both lobes.
+float lama_native_seen_alpha(float seen_alpha, color share)
+{
+    return mix(seen_alpha, lama_trapped_alpha(seen_alpha), lama_mean_channel(share));
 }
 
 // Directional albedo of a rough dielectric top's reflection (what Cycles' layer() takes from its

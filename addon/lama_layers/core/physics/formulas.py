@@ -176,6 +176,18 @@ def escape_in_cone(o, cos_o: FLOAT, roughness: FLOAT, eta: FLOAT) -> FLOAT:
     return 1.0 / (1.0 + o.pow(o.max(w, 0.0), p))
 
 
+@formula(outputs=("inside", "direct"))
+def cone_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> (FLOAT, FLOAT):
+    """Of the lobe a glossy base of this roughness reflects under a smooth coat of relative IOR eta >= 1,
+    seen at cos_o outside (fresnel_o = F(cos_o, eta)): the share P inside the escape cone,
+    P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share T1 = P ((1 - F) x + (1 - F_avg)(1 - x)) that leaves
+    at once (x: the share near the mirror direction, escape_in_cone)."""
+    near = o.let("near", escape_in_cone(o, cos_o, roughness, eta))
+    inv_e2 = 1.0 / (eta * eta)
+    P = o.let("P", o.fma(1.0 - inv_e2, near, inv_e2))
+    return P, P * o.mix(1.0 - fresnel_average(o, eta), 1.0 - fresnel_o, near)
+
+
 @formula
 def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
                    thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR) -> COLOR:
@@ -206,10 +218,7 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
     e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
     # glossy base
     a = o.let("a", alpha(o, r_b))
-    near = o.let("near", escape_in_cone(o, cos_o, r_b, e))
-    inv_e2 = 1.0 / (e * e)
-    P = o.let("P", o.fma(1.0 - inv_e2, near, inv_e2))
-    T1 = o.let("T1", P * o.mix(1.0 - fresnel_average(o, e), 1.0 - F, near))
+    P, T1 = cone_escape(o, cos_o, F, e, r_b)
     e_tau2 = o.let("e_tau2", E * tau2)
     again = e_tau2 * T1 / o.max(1.0 - e_tau2 * (1.0 - T1), 1e-6)
     K = o.let("K", e_out * (0.5 + 0.5 * a * a / (a * a + ESCAPE_TRAP)))
@@ -218,6 +227,36 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
     # diffuse base
     w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - E * r_in, 1e-6))
     return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0))
+
+
+@formula
+def trapped_share(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT, albedo: COLOR) -> COLOR:
+    """Share of a glossy base's light under a coat of relative IOR eta that leaves only after further
+    bounces on the base -- returned by the coat's Fresnel inside the cone or trapped by total internal
+    reflection beyond it (coating_weight's terms, without absorption): (P - T1) again + (1 - P) trapped
+    over all of it. Each further bounce spreads the light by the base's slopes once more, so it leaves
+    in a wider lobe around the same mirror direction (trapped_alpha) where coating_weight's total puts
+    all of it in the first lobe. Without absorption diffuse_exchange's e_out is the hemispherical
+    transmittance from inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out. 0 at eta = 1."""
+    e = o.let("e", o.max(eta, 1.0))
+    E = o.let("E", o.clamp(albedo, 0.0, 1.0))
+    P, T1 = cone_escape(o, cos_o, o.clamp(fresnel_o, 0.0, 1.0), e, roughness)
+    again = E * T1 / o.max(1.0 - E * (1.0 - T1), 1e-6)
+    a = o.let("a", alpha(o, o.clamp(roughness, 0.0, 1.0)))
+    K = o.let("K", (1.0 - fresnel_average(o, e)) / (e * e) * (0.5 + 0.5 * a * a / (a * a + ESCAPE_TRAP)))
+    trapped = E * K / o.max(1.0 - E * (1.0 - K), 1e-6)
+    multi = o.let("multi", (P - T1) * again + (1.0 - P) * trapped)
+    return multi / o.max(T1 + multi, 1e-6)
+
+
+@formula
+def trapped_alpha(o, seen_alpha: FLOAT) -> FLOAT:
+    """GGX alpha of the lobe the trapped light leaves in, from the first lobe's (seen_alpha): twice as
+    wide -- it bounces about four times, and the slope variances add -- saturating toward 1,
+    2a / (1 + (2a)^3)^(1/3). Fitted to the random walk's later-bounce lobe (lab/lama_lab/trapped.py:
+    rough gold under IOR 1.5-3, roughness 0.2-0.6, views 0-55 degrees)."""
+    a2 = o.let("a2", 2.0 * o.max(seen_alpha, 0.0))
+    return o.min(a2 / o.pow(1.0 + a2 * a2 * a2, 1.0 / 3.0), 1.0)
 
 
 # -- a layer: what it tells its base, and what it tells the layer above ---------------------------------
@@ -435,6 +474,14 @@ def native_conductor(o, cos_o: FLOAT, view_eta: FLOAT, n: COLOR, k: COLOR, tint:
     t = o.clamp(tint, 0.0, 1.0)
     tinted = o.gt(3.0 - o.channel_sum(t), 1e-6)
     return t * coat_tint * f, o.max(o.clamp(coated, 0.0, 1.0), tinted)
+
+
+@formula
+def native_seen_alpha(o, seen_alpha: FLOAT, share: COLOR) -> FLOAT:
+    """The native conductor's one lobe under a coat: its alpha moved toward the trapped light's
+    (trapped_alpha) by the mean trapped share -- a second closure would cost every native render and
+    EEVEE's closure budget; the OSL implementation emits both lobes."""
+    return o.mix(seen_alpha, trapped_alpha(o, seen_alpha), mean_channel(o, share))
 
 
 @formula

@@ -1,0 +1,87 @@
+"""Where the light a coat traps over a glossy base leaves: the random walk split by base visits.
+
+``formulas.coating_weight`` gets the energy of a rough conductor under a coat right, but the light that
+leaves only after further bounces on the base -- returned by the coat's Fresnel, or trapped by total
+internal reflection -- does not leave in the first lobe. The walk (``stochastic.brdf_cos`` with
+``split_base``) shows it leaves in a lobe around the same mirror direction, about twice as wide
+(each further visit spreads it by the base's slopes once more). This module measures both lobes' GGX
+alpha and the share of light in the later one, against ``formulas.trapped_alpha`` and
+``formulas.trapped_share``; ``tests/test_trapped.py`` checks them on a few points.
+
+    python -m lama_lab.trapped [--paths N]
+"""
+
+import sys
+
+import numpy as np
+
+from lama_layers.core.physics import formulas as F
+from lama_layers.core.physics.ops import evaluate
+
+from . import stochastic as st
+
+THETA_I = np.linspace(-85.0, 85.0, 35)
+ALPHAS = np.geomspace(0.02, 1.0, 120)
+# Exit directions over the hemisphere (Fibonacci points, equal solid angle) for the shares.
+_K = 600
+_Z = 1.0 - (np.arange(_K) + 0.5) / _K
+_PHI = (np.arange(_K) + 0.5) * np.pi * (3.0 - 5.0**0.5)
+HEMISPHERE = np.stack([np.sqrt(1 - _Z**2) * np.cos(_PHI), np.sqrt(1 - _Z**2) * np.sin(_PHI), _Z], axis=1)
+HEMISPHERE_W = np.full(_K, 2.0 * np.pi / _K)
+
+
+def ggx_slice(theta_o, theta_i, alpha):
+    """Single-scattering GGX f cos(theta_i) (Fresnel 1) in the plane of incidence, view at theta_o."""
+    wo, wi = st.in_plane(theta_o), st.in_plane(theta_i)
+    h = wo[None] + wi
+    h = h / np.linalg.norm(h, axis=1, keepdims=True)
+    g2 = 1.0 / (1.0 + st._lambda(np.array([wo[2]]), alpha)[0] + st._lambda(wi[:, 2], alpha))
+    return st._ggx_d(h[:, 2], alpha) * g2 / (4.0 * wo[2])
+
+
+def fit_alpha(theta_o, values):
+    """The GGX alpha whose in-plane shape (normalised) is nearest to values over THETA_I (least squares)."""
+    y = values / values.sum()
+    err = [((g / g.sum() - y) ** 2).sum() for g in (ggx_slice(theta_o, THETA_I, a) for a in ALPHAS)]
+    return float(ALPHAS[int(np.argmin(err))])
+
+
+def slab(eta, roughness):
+    return st.Slab(coats=(st.Coat(ior=eta),), base=st.Conductor(roughness=roughness))
+
+
+def lobes(eta, roughness, theta_o, paths=3000, seed=0):
+    """(first-visit alpha, later-visit alpha) fitted to the walk's in-plane slices (mean over RGB)."""
+    e = st.brdf_cos(slab(eta, roughness), st.in_plane(theta_o), st.in_plane(THETA_I), paths, seed, split_base=True)
+    return fit_alpha(theta_o, e.mean.mean(axis=1)), fit_alpha(theta_o, e.later.mean(axis=1))
+
+
+def share(eta, roughness, theta_o, paths=3000, seed=0):
+    """(walk, model) share of the base's light that leaves after later visits, RGB each."""
+    e = st.brdf_cos(slab(eta, roughness), st.in_plane(theta_o), HEMISPHERE, paths, seed, split_base=True)
+    first = (e.mean * HEMISPHERE_W[:, None]).sum(axis=0)
+    later = (e.later * HEMISPHERE_W[:, None]).sum(axis=0)
+    gold = st.Conductor()
+    albedo = evaluate(F.conductor_albedo, n=np.asarray(gold.n) / eta, k=np.asarray(gold.k) / eta, tint=np.ones(3))
+    c = float(np.cos(np.radians(theta_o)))
+    model = evaluate(F.trapped_share, cos_o=c, fresnel_o=evaluate(F.fresnel_dielectric, cos_i=c, eta=eta),
+                     eta=eta, roughness=roughness, albedo=albedo)
+    return later / (first + later), np.asarray(model)
+
+
+def _main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    paths = int(argv[argv.index("--paths") + 1]) if "--paths" in argv else 3000
+    print("eta  rough  view | alpha: first  later  model(later) | share (R,G,B): walk / model")
+    for eta in (1.5, 2.0, 2.5, 3.0):
+        for r in (0.2, 0.3, 0.45, 0.6):
+            for view in (0.0, 30.0, 55.0):
+                first, later = lobes(eta, r, view, paths)
+                model = float(evaluate(F.trapped_alpha, seen_alpha=min(r * r * eta, 1.0)))
+                walk, ms = share(eta, r, view, paths)
+                print(f"{eta:3.1f}  {r:4.2f}  {view:4.0f} | {first:.3f}  {later:.3f}  {model:.3f} | "
+                      f"{np.round(walk, 3)} / {np.round(ms, 3)}", flush=True)
+
+
+if __name__ == "__main__":
+    _main()

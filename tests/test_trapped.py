@@ -1,0 +1,62 @@
+"""The light a coat traps over a glossy base: formulas.trapped_share and trapped_alpha against the random
+walk split by base visits (lab/lama_lab/trapped.py)."""
+
+import numpy as np
+import pytest
+
+from lama_lab import stochastic as st
+from lama_lab import trapped
+from lama_layers.core.physics import formulas as F
+from lama_layers.core.physics.ops import evaluate
+
+pytestmark = pytest.mark.unit
+
+
+def test_01_split_walk_adds_up_to_the_whole():
+    """First-visit plus later-visit light is the unsplit walk's BRDF (statistically: the split draws
+    its random numbers in another order)."""
+    s = trapped.slab(2.5, 0.3)
+    wo, wi = st.in_plane(30.0), st.in_plane(np.array([-60.0, -30.0, -10.0, 20.0]))
+    whole = st.brdf_cos(s, wo, wi, paths=4000, seed=3)
+    split = st.brdf_cos(s, wo, wi, paths=4000, seed=3, split_base=True)
+    assert whole.later is None and split.later is not None
+    assert np.all(split.later > 0) and np.all(split.mean > split.later), "most light leaves after one visit"
+    np.testing.assert_allclose(split.mean + split.later, whole.mean, rtol=0.08, atol=1e-3)
+
+
+@pytest.mark.parametrize("eta,roughness,view", [(1.5, 0.3, 0.0), (2.5, 0.3, 45.0), (2.5, 0.6, 0.0), (3.0, 0.2, 30.0)])
+def test_02_share_matches_the_walk(eta, roughness, view):
+    """The share that leaves after later visits, per channel, within 0.06 of the walk's."""
+    walk, model = trapped.share(eta, roughness, view, paths=1500, seed=1)
+    assert np.all(np.abs(model - walk) <= 0.06), (walk, model)
+
+
+@pytest.mark.parametrize("eta,roughness,view", [(1.5, 0.2, 0.0), (2.5, 0.3, 30.0), (2.0, 0.45, 30.0)])
+def test_03_later_lobe_is_twice_as_wide(eta, roughness, view):
+    """The walk's first lobe has the seen alpha (alpha eta) and the later one trapped_alpha's, within 25 %."""
+    first, later = trapped.lobes(eta, roughness, view, paths=1500, seed=2)
+    seen = min(roughness**2 * eta, 1.0)
+    model = float(evaluate(F.trapped_alpha, seen_alpha=seen))
+    assert abs(first / seen - 1.0) <= 0.25, (first, seen)
+    assert abs(later / model - 1.0) <= 0.25, (later, model)
+    assert later > 1.3 * first
+
+
+def test_04_limits():
+    """No coat, no trapped light; a mirror's later lobe is a mirror; the share is a share; the wide lobe
+    never passes alpha 1."""
+    gold = np.array([0.9, 0.7, 0.35])
+    for c in (1.0, 0.5, 1e-4):
+        f = evaluate(F.fresnel_dielectric, cos_i=c, eta=1.0)
+        np.testing.assert_array_equal(evaluate(F.trapped_share, cos_o=c, fresnel_o=f, eta=1.0, roughness=0.4,
+                                               albedo=gold), 0.0)
+    for eta in (1.0001, 1.5, 3.0):
+        for r in (0.0, 0.3, 1.0):
+            for E in (np.zeros(3), gold, np.ones(3)):
+                f = evaluate(F.fresnel_dielectric, cos_i=0.3, eta=eta)
+                s = evaluate(F.trapped_share, cos_o=0.3, fresnel_o=f, eta=eta, roughness=r, albedo=E)
+                assert np.all((s >= 0) & (s <= 1)) and np.all(np.isfinite(s)), (eta, r, E, s)
+    assert evaluate(F.trapped_alpha, seen_alpha=0.0) == 0.0
+    assert evaluate(F.trapped_alpha, seen_alpha=1.0) <= 1.0
+    a = np.linspace(0.0, 1.0, 101)
+    assert np.all(np.diff(evaluate(F.trapped_alpha, seen_alpha=a)) >= 0), "monotone"
