@@ -82,6 +82,8 @@ DOMAINS = {
     "base_albedo": lambda n: _colors(n),
     "top_albedo": lambda n: _colors(n),
     "albedo": lambda n: _colors(n),
+    "conductor_n": lambda n: _colors(n, 0.0, 3.0, extremes=((0, 0, 0), (0.18, 0.42, 1.37), (1.0, 1.0, 1.0))),
+    "conductor_k": lambda n: _colors(n, 0.0, 5.0, extremes=((0, 0, 0), (3.42, 2.35, 1.77), (0.0, 5.0, 0.0))),
     "share": lambda n: _colors(n),
     "seen_alpha": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),
     "tint": lambda n: _colors(n),

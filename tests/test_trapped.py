@@ -60,3 +60,22 @@ def test_04_limits():
     assert evaluate(F.trapped_alpha, seen_alpha=1.0) <= 1.0
     a = np.linspace(0.0, 1.0, 101)
     assert np.all(np.diff(evaluate(F.trapped_alpha, seen_alpha=a)) >= 0), "monotone"
+
+
+def test_05_albedo_under_a_coat():
+    """A conductor's albedo under a coat is its relative Fresnel averaged over the hemisphere, times its
+    tint; at IOR 1 the average in air; any other material's albedo passes unchanged."""
+    n, k = np.array([0.18299, 0.42108, 1.3734]), np.array([3.4242, 2.3459, 1.7704])
+    tint = np.array([0.9, 0.8, 1.0])
+    f0 = evaluate(F.conductor_albedo, n=n, k=k, tint=tint)
+    mu = (np.arange(2000) + 0.5) / 2000
+    for ior in (1.0, 1.5, 3.0):
+        fr = np.array([evaluate(F.fresnel_conductor, cos_i=m, n=n / ior, k=k / ior) for m in mu])
+        favg = (fr * (2 * mu / mu.size)[:, None]).sum(axis=0)
+        got = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, ior=ior)
+        np.testing.assert_allclose(got, tint * favg, atol=1e-3)
+    got = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, ior=3.0)
+    assert got[2] > f0[2] and got[0] < f0[0], "under a dense coat gold is less saturated than its F0 in air"
+    diffuse = np.array([0.8, 0.6, 0.3])
+    np.testing.assert_array_equal(evaluate(F.albedo_under, albedo=diffuse, conductor_n=np.zeros(3),
+                                           conductor_k=np.zeros(3), ior=2.0), diffuse)

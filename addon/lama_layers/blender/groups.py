@@ -367,7 +367,8 @@ def _resolve_parameters(b, gin, nodedef, inp):
         b.links.new(preset, sep.inputs[0])
         n, k = b.formula(F.conductor_ior, [mode, sep.outputs["n"], sep.outputs["k"], inp["reflectivity"],
                                            inp["edge_color"]], x + 400, y)
-        meta["albedo"] = b.formula(F.conductor_albedo, [n, k, inp["tint"]], x + 700, y - 300)
+        meta.update(albedo=b.formula(F.conductor_albedo, [n, k, inp["tint"]], x + 700, y - 300), conductor_n=n,
+                    conductor_k=k)
         return {"tint": inp["tint"], "n": n, "k": k, "roughness": inp["roughness"], "Normal": normal}, meta
     if kind == "dielectric":
         mode = _menu_switch(b, gin, nodedef.input("fresnel_mode"), "FLOAT", {"scientific": 0.0, "artistic": 1.0}, x, y)
@@ -516,6 +517,9 @@ def _build_layer(tree, kind="layer"):
     b.links.new(mode, flags.inputs[0])
     coating, rough = flags.outputs[0], flags.outputs[1]
 
+    # the albedo the top sees its base with (a conductor's made relative to the top)
+    albedo = b.formula(F.albedo_under, [base.outputs["albedo"], base.outputs["conductor_n"],
+                                        base.outputs["conductor_k"], top.outputs["ior"]], -1300, -200)
     builds = {}
     for depth in range(protocol.DEPTH):
         y = -1400 * depth
@@ -534,7 +538,7 @@ def _build_layer(tree, kind="layer"):
         weight = b.formula(F.base_weight, [cos_o, fresnel, coating, mix, top.outputs["ior"], s["outside_ior"],
                                            top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness,
                                            base.outputs["roughness"], floor, base.outputs["is_diffuse"],
-                                           base.outputs["albedo"]], -400, y - 300, label="base weight")
+                                           albedo], -400, y - 300, label="base weight")
         tint = b.node("ShaderNodeVectorMath", -150, y - 300, operation="MULTIPLY", label="base tint")
         b.links.new(s["coat_tint"], tint.inputs[0])
         b.links.new(weight, tint.inputs[1])

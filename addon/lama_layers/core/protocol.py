@@ -30,7 +30,7 @@ Bump VERSION whenever a field is added, removed, renamed or retyped.
 
 from dataclasses import dataclass
 
-VERSION = 3  # 3: depth-indexed builds, coat_tint and coated (native implementation), plain node groups
+VERSION = 4  # 4: conductor_n, conductor_k; 3: depth-indexed builds, coat_tint and coated, plain node groups
 DEPTH = 8
 
 
@@ -76,6 +76,10 @@ FIELDS = (
           "Transmittance reached after absorption_radius of travel through the interior."),
     Field("absorption_radius", "FLOAT", 1.0, "Distance (world units) at which absorption_color is reached."),
     Field("albedo", "VECTOR", (0.0, 0.0, 0.0), "Rough estimate of the hemispherical albedo, for inter-reflection."),
+    Field("conductor_n", "VECTOR", (0.0, 0.0, 0.0),
+          "A conductor's complex IOR in vacuum, real part (0 for every other material): a coat above makes it "
+          "relative to its own IOR for the inter-reflections (formulas.albedo_under)."),
+    Field("conductor_k", "VECTOR", (0.0, 0.0, 0.0), "A conductor's complex IOR in vacuum, extinction (0 otherwise)."),
     Field("is_diffuse", "FLOAT", 0.0, "1 for a diffuse material (Auto picks Fresnel Blend over it)."),
     Field("normal", "VECTOR", (0.0, 0.0, 0.0), "The material's Normal input, (0,0,0) when not connected."),
 )

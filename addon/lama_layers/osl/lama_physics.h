@@ -372,6 +372,33 @@ color lama_conductor_albedo(color n, color k, color tint)
     return (clamp(tint, 0.0, 1.0) * (((n - 1.0) * (n - 1.0)) + (k * k))) / max(((n + 1.0) * (n + 1.0)) + (k * k), 1e-06);
 }
 
+// Cosine-weighted hemispherical average of a conductor's Fresnel, 2 int_0^1 F(mu) mu dmu, for a
+// complex IOR n + ik relative to the medium above (4-point Gauss-Legendre: within 5e-4 of the
+// integral for gold under IOR 1-3, a dielectric n = 3 and k up to 10).
+color lama_conductor_fresnel_average(color n, color k)
+{
+    color favg = color(0.0) + (0.02415220341283324 * lama_fresnel_conductor(0.06943184420297371, n, k));
+    color favg_2 = favg + (0.21521408227178498 * lama_fresnel_conductor(0.33000947820757187, n, k));
+    color favg_3 = favg_2 + (0.4369310725907611 * lama_fresnel_conductor(0.6699905217924281, n, k));
+    color favg_4 = favg_3 + (0.32370264172462054 * lama_fresnel_conductor(0.9305681557970262, n, k));
+    return favg_4;
+}
+
+// The albedo a coat of absolute IOR ``ior`` sees its base with in the inter-reflections
+// (coating_weight's E). For a conductor (conductor_n > 0: its complex IOR in vacuum) the average of
+// its Fresnel relative to the coat over the hemisphere, times its tint (recovered from the albedo in
+// air, tint F0): the light bouncing between base and coat meets the base at every angle, and a metal
+// under a dense coat reflects less at normal incidence but as much toward grazing (gold's blue under
+// IOR 3: F0 0.37 in air, 0.26 under the coat, 0.42 averaged under it). Measured against the random
+// walk (rough gold and copper under IOR 1.1-3 coats, docs/NOTES.md): mean |error| 0.0202 -> 0.0184.
+// Any other material's albedo is used as it is.
+color lama_albedo_under(color albedo, color conductor_n, color conductor_k, float ior)
+{
+    color n_rel = conductor_n / max(ior, 0.0001);
+    color k_rel = conductor_k / max(ior, 0.0001);
+    return (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * lama_conductor_fresnel_average(n_rel, k_rel) : albedo;
+}
+
 // Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2.
 color lama_dielectric_albedo(float ior, color reflection_tint)
 {

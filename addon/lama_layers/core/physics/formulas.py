@@ -431,6 +431,35 @@ def conductor_albedo(o, n: COLOR, k: COLOR, tint: COLOR) -> COLOR:
 
 
 @formula
+def conductor_fresnel_average(o, n: COLOR, k: COLOR) -> COLOR:
+    """Cosine-weighted hemispherical average of a conductor's Fresnel, 2 int_0^1 F(mu) mu dmu, for a
+    complex IOR n + ik relative to the medium above (4-point Gauss-Legendre: within 5e-4 of the
+    integral for gold under IOR 1-3, a dielectric n = 3 and k up to 10)."""
+    total = o.color(0.0)
+    for i in range(4):
+        m = 0.5 * (_GL_X[i] + 1.0)
+        total = o.let("favg", total + (_GL_W[i] * m) * fresnel_conductor(o, m, n, k))
+    return total
+
+
+@formula
+def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, ior: FLOAT) -> COLOR:
+    """The albedo a coat of absolute IOR ``ior`` sees its base with in the inter-reflections
+    (coating_weight's E). For a conductor (conductor_n > 0: its complex IOR in vacuum) the average of
+    its Fresnel relative to the coat over the hemisphere, times its tint (recovered from the albedo in
+    air, tint F0): the light bouncing between base and coat meets the base at every angle, and a metal
+    under a dense coat reflects less at normal incidence but as much toward grazing (gold's blue under
+    IOR 3: F0 0.37 in air, 0.26 under the coat, 0.42 averaged under it). Measured against the random
+    walk (rough gold and copper under IOR 1.1-3 coats, docs/NOTES.md): mean |error| 0.0202 -> 0.0184.
+    Any other material's albedo is used as it is."""
+    n_rel = o.let("n_rel", conductor_n / o.max(ior, 1e-4))
+    k_rel = o.let("k_rel", conductor_k / o.max(ior, 1e-4))
+    tint = o.clamp(albedo / o.max(conductor_albedo(o, conductor_n, conductor_k, o.color(1.0)), 1e-6), 0.0, 1.0)
+    under = tint * conductor_fresnel_average(o, n_rel, k_rel)
+    return o.select(o.gt(o.max_channel(conductor_n), 0.0), under, albedo)
+
+
+@formula
 def dielectric_albedo(o, ior: FLOAT, reflection_tint: COLOR) -> COLOR:
     """Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2."""
     r = (ior - 1.0) / (ior + 1.0)
