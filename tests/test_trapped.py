@@ -22,6 +22,9 @@ def test_01_split_walk_adds_up_to_the_whole():
     assert whole.later is None and split.later is not None
     assert np.all(split.later > 0) and np.all(split.mean > split.later), "most light leaves after one visit"
     np.testing.assert_allclose(split.mean + split.later, whole.mean, rtol=0.08, atol=1e-3)
+    rough_top = st.Slab(coats=(st.Coat(ior=1.5, roughness=0.3),), base=st.Conductor(roughness=0.3))
+    with pytest.raises(ValueError, match="split_base needs a rough conductor base"):
+        st.brdf_cos(rough_top, wo, wi, paths=16, split_base=True)
 
 
 @pytest.mark.parametrize("eta,roughness,view", [(1.5, 0.3, 0.0), (2.5, 0.3, 45.0), (2.5, 0.6, 0.0), (3.0, 0.2, 30.0)])

@@ -653,6 +653,9 @@ def brdf_cos(slab: Slab, omega_o, omega_i, paths=20000, seed=0, multiple_scatter
     the mean of what leaves after further visits (``lama_lab.trapped``)."""
     t0 = time.perf_counter()
     stack = flatten(slab)
+    if split_base and (stack.base != "rough_conductor" or stack.nee_boundary != stack.B):
+        raise ValueError("split_base needs a rough conductor base under smooth (or no) coats: the light is "
+                         "split where it leaves the base")
     wo = np.asarray(omega_o, float) / np.linalg.norm(omega_o)
     wi = np.asarray(omega_i, float).reshape(-1, 3)
     wi = wi / np.linalg.norm(wi, axis=1, keepdims=True)
