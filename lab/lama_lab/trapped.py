@@ -58,11 +58,13 @@ def lobes(eta, roughness, theta_o, paths=3000, seed=0):
 
 def share(eta, roughness, theta_o, paths=3000, seed=0):
     """(walk, model) share of the base's light that leaves after later visits, RGB each."""
-    e = st.brdf_cos(slab(eta, roughness), st.in_plane(theta_o), HEMISPHERE, paths, seed, split_base=True)
+    s = slab(eta, roughness)
+    e = st.brdf_cos(s, st.in_plane(theta_o), HEMISPHERE, paths, seed, split_base=True)
     first = (e.mean * HEMISPHERE_W[:, None]).sum(axis=0)
     later = (e.later * HEMISPHERE_W[:, None]).sum(axis=0)
-    gold = st.Conductor()
-    albedo = evaluate(F.conductor_albedo, n=np.asarray(gold.n) / eta, k=np.asarray(gold.k) / eta, tint=np.ones(3))
+    # the albedo the conductor shader gives trapped_share: its F0 relative to the coat
+    albedo = evaluate(F.conductor_albedo, n=np.asarray(s.base.n) / eta, k=np.asarray(s.base.k) / eta,
+                      tint=np.ones(3))
     c = float(np.cos(np.radians(theta_o)))
     model = evaluate(F.trapped_share, cos_o=c, fresnel_o=evaluate(F.fresnel_dielectric, cos_i=c, eta=eta),
                      eta=eta, roughness=roughness, albedo=albedo)
