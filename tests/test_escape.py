@@ -39,7 +39,7 @@ def _weight(cos_o, eta, roughness, albedo):
     fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(cos_o), eta=np.float64(eta))
     w = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, eta=np.float64(eta),
                  absorption_color=np.ones(3), absorption_radius=np.float64(1.0), thickness=np.float64(0.0),
-                 base_roughness=np.float64(roughness), base_albedo=albedo)
+                 base_roughness=np.float64(roughness), base_albedo=albedo, top_roughness=np.float64(0.0))
     return np.asarray(w), float(fo)
 
 
@@ -70,3 +70,43 @@ def test_04_rough_conductor_under_a_coat_matches_the_random_walk():
     truth, albedo = escape.random_walk(0.342, 2.2, 0.3, *GOLD, paths=8000)
     w, f = _weight(0.342, 2.2, 0.3, albedo)
     assert np.abs((w - truth) * albedo * (1 - f)).max() <= 0.05
+
+
+def _rough_escape(c, eta, r):
+    fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(c), eta=np.float64(eta))
+    return float(evaluate(F.rough_escape, cos_o=np.float64(c), fresnel_o=fo, eta=np.float64(eta),
+                          roughness=np.float64(r))), float(fo)
+
+
+def test_05_rough_coat_lets_out_less_than_a_smooth_one():
+    """formulas.rough_escape: what a rough coat lets out of the light inside heading up along the refracted
+    view, against the random walk over its multiple-scattering microsurface. Measured on the fit's grid
+    (IOR 1.1-3, roughness 0.1-0.6, views 0-85 degrees): mean |error| 0.014, max 0.11, where the smooth
+    interface's 1 - F is 0.12 off on average (0.39 at IOR 3, roughness 0.6, normal view: 0.75 against 0.36)."""
+    errors, smooth = [], []
+    for eta in (1.1, 1.5, 2.2, 3.0):
+        for r in (0.3, 0.6):
+            for deg in (0.0, 50.0, 75.0):
+                c = float(np.cos(np.radians(deg)))
+                walk = escape.rough_transmission(c, eta, r, paths=6000, seed=int(100 * eta + 10 * r + deg))
+                model, fo = _rough_escape(c, eta, r)
+                errors.append(abs(model - walk))
+                smooth.append(abs(1.0 - fo - walk))
+    assert np.mean(errors) <= 0.025 and np.max(errors) <= 0.12, (np.mean(errors), np.max(errors))
+    assert np.mean(smooth) >= 3 * np.mean(errors), "the smooth interface is not what the walk does"
+
+
+def test_06_rough_escape_limits():
+    """Smooth: exactly 1 - F. IOR 1 (no interface): everything, however rough. At normal view:
+    1 / (1 + alpha^2 (eta^2 - 1)) of 1 - F, the GGX slopes within the critical angle. Never above 1, and
+    never more than the smooth coat lets out at normal view (where no facet faces the ray better)."""
+    for eta in (1.1, 1.5, 3.0):
+        for c in (1.0, 0.5, 0.1, 0.0):
+            t, fo = _rough_escape(c, eta, 0.0)
+            assert t == pytest.approx(1.0 - fo, abs=1e-12)
+        t, fo = _rough_escape(1.0, eta, 0.6)
+        assert t == pytest.approx((1.0 - fo) / (1.0 + 0.36**2 * (eta * eta - 1.0)), rel=1e-9)
+    for c in (1.0, 0.5, 0.01):
+        assert _rough_escape(c, 1.0, 0.8)[0] == pytest.approx(1.0, abs=1e-12)
+    grid = [_rough_escape(c, e, r) for c in np.linspace(0, 1, 11) for e in (1.001, 1.5, 3.0) for r in (0, 0.5, 1)]
+    assert all(0.0 <= t <= 1.0 for t, _ in grid)

@@ -85,6 +85,13 @@ DOMAINS = {
     "conductor_n": lambda n: _colors(n, 0.0, 3.0, extremes=((0, 0, 0), (0.18, 0.42, 1.37), (1.0, 1.0, 1.0))),
     "conductor_k": lambda n: _colors(n, 0.0, 5.0, extremes=((0, 0, 0), (3.42, 2.35, 1.77), (0.0, 5.0, 0.0))),
     "share": lambda n: _colors(n),
+    # glossy_bounces: the absorption along the view ray, cone_escape's shares, diffuse_exchange's exchange
+    "tau": lambda n: _colors(n),
+    "inside": lambda n: _with((0.0, 1.0, 1.0 / 9.0), n, 0.0, 1.0),
+    "direct": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
+    # (e_out + r_in <= 1: what leaves plus what returns)
+    "e_out": lambda n: _colors(n, 0.0, 0.5),
+    "r_in": lambda n: _colors(n, 0.0, 0.5),
     "seen_alpha": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),
     "tint": lambda n: _colors(n),
     "coat_tint": lambda n: _colors(n),

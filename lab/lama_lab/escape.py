@@ -187,3 +187,16 @@ if __name__ == "__main__":
     report("shipped ", F.ESCAPE_FIT, fit_error(t))
     th = fit(t)
     report("refitted", tuple(round(float(x), 4) for x in th), fit_error(t, th))
+
+
+def rough_transmission(cos_o, eta, roughness, paths=20000, seed=0):
+    """Share of the light inside a coat of relative IOR eta and this roughness, heading up along the
+    refraction of an outside direction at cos_o, that the interface lets out at once: the random walk
+    over its multiple-scattering GGX microsurface (Heitz 2016, ``stochastic``'s). What
+    ``formulas.rough_escape`` fits."""
+    from . import stochastic as st
+
+    sin_t = np.sqrt(max(1.0 - cos_o * cos_o, 0.0)) / eta
+    w = np.tile([sin_t, 0.0, np.sqrt(1.0 - sin_t * sin_t)], (paths, 1))
+    out, ok = st._micro_walk(np.random.default_rng(seed), w, np.ones((paths, 3)), max(roughness, 1e-3) ** 2, eta=eta)
+    return float((ok & (out[:, 2] > 0)).mean())

@@ -538,7 +538,7 @@ def _build_layer(tree, kind="layer"):
         weight = b.formula(F.base_weight, [cos_o, fresnel, coating, mix, top.outputs["ior"], s["outside_ior"],
                                            top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness,
                                            base.outputs["roughness"], floor, base.outputs["is_diffuse"],
-                                           albedo], -400, y - 300, label="base weight")
+                                           albedo, top.outputs["roughness"]], -400, y - 300, label="base weight")
         tint = b.node("ShaderNodeVectorMath", -150, y - 300, operation="MULTIPLY", label="base tint")
         b.links.new(s["coat_tint"], tint.inputs[0])
         b.links.new(weight, tint.inputs[1])

@@ -160,34 +160,82 @@ float lama_escape_in_cone(float cos_o, float roughness, float eta)
     return 1.0 / (1.0 + pow(max(lama_alpha(roughness) * (((2.555 * max(eta, 1.0)) * pow(c, 3.3251)) - (16.4692 * log(c))), 0.0), 1.9256));
 }
 
-// Of the lobe a glossy base of this roughness reflects under a smooth coat of relative IOR eta >= 1,
-// seen at cos_o outside (fresnel_o = F(cos_o, eta)): the share P inside the escape cone,
-// P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share T1 = P ((1 - F) x + (1 - F_avg)(1 - x)) that leaves
-// at once (x: the share near the mirror direction, escape_in_cone).
-void lama_cone_escape(float cos_o, float fresnel_o, float eta, float roughness, output float inside_out, output float direct_out)
+// Share of the light inside a coat of relative IOR eta >= 1 and this roughness, heading up along the
+// refraction of an outside direction at cos_o (fresnel_o = F(cos_o, eta)), that the interface lets out
+// at once; exactly 1 - F for a smooth one. A facet transmits a ray within the critical angle theta_c of
+// its normal, so of GGX facets (alpha) a ray at theta' inside meets, about
+//     g(tan theta_c) (g(tan(theta_c - theta')) + g(tan(theta_c + theta'))) / 2,  g(u) = u / sqrt(alpha^2 + u^2),
+// transmit, of the (1 + g(cot theta')) / 2 it can meet at all (at theta' = 0 that is g(tan theta_c)^2 =
+// 1 / (1 + alpha^2 (eta^2 - 1)), the GGX slope disc of radius tan theta_c; about half at the critical
+// angle; all as eta -> 1, where no facet reflects); those that do let out 1 - F, or toward grazing,
+// where they face the ray more squarely than the surface, (1 - F_avg) alpha / (alpha + ROUGH_ESCAPE_FLOOR).
+// Against a random walk over
+// a multiple-scattering GGX microsurface (lab/lama_lab/escape.py: IOR 1.1-3, roughness 0.1-0.6, views
+// 0-85 degrees): mean |error| 0.014, max 0.11 (IOR 1.1, roughness 0.6), where the smooth 1 - F is 0.12
+// off on average. What it keeps is reflected back toward the base.
+float lama_rough_escape(float cos_o, float fresnel_o, float eta, float roughness)
+{
+    float e = max(eta, 1.0001);
+    float r = clamp(roughness, 0.0, 1.0);
+    float a = r * r;
+    float sp = sqrt(max(1.0 - (clamp(cos_o, 0.0, 1.0) * clamp(cos_o, 0.0, 1.0)), 0.0)) / e;
+    float tp = sp / sqrt(max(1.0 - (sp * sp), 1e-08));
+    float tc = 1.0 / sqrt(max((e * e) - 1.0, 1e-08));
+    float a2 = a * a;
+    float d_plus = 1.0 - (tc * tp);
+    float smooth = 1.0 - clamp(fresnel_o, 0.0, 1.0);
+    return (eta > 1.0001) ? (((max(tc - tp, 0.0) / sqrt(max(((a2 * (1.0 + (tc * tp))) * (1.0 + (tc * tp))) + (max(tc - tp, 0.0) * max(tc - tp, 0.0)), 1e-30))) + (step(1e-38, d_plus) ? (tc + tp) / sqrt(max(((a2 * d_plus) * d_plus) + ((tc + tp) * (tc + tp)), 1e-30)) : 1.0)) / ((1.0 + (1.0 / sqrt(((a2 * tp) * tp) + 1.0))) * sqrt(1.0 + (a2 * ((e * e) - 1.0))))) * max(smooth, ((1.0 - lama_fresnel_average(e)) * a) / (a + 0.013)) : smooth;
+}
+
+// Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1 and
+// roughness top_roughness, seen at cos_o outside (fresnel_o = F(cos_o, eta)): the share P inside the
+// escape cone, P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share T1 = P (T x + (1 - F_avg)(1 - x)) that
+// leaves at once (x: the share near the mirror direction, escape_in_cone; T: what the interface lets
+// out of it, rough_escape, 1 - F when smooth).
+void lama_cone_escape(float cos_o, float fresnel_o, float eta, float roughness, float top_roughness, output float inside_out, output float direct_out)
 {
     float near = lama_escape_in_cone(cos_o, roughness, eta);
     float P = ((1.0 - (1.0 / (eta * eta))) * near) + (1.0 / (eta * eta));
     inside_out = P;
-    direct_out = P * mix(1.0 - lama_fresnel_average(eta), 1.0 - fresnel_o, near);
+    direct_out = P * mix(1.0 - lama_fresnel_average(eta), lama_rough_escape(cos_o, fresnel_o, eta, top_roughness), near);
+}
+
+// The light a glossy base (this albedo E and roughness) sends out through a coat, per unit it reflects
+// first, split into what leaves at its first try and what leaves after further bounces on the base.
+// Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape);
+// the in-cone rest P - T1 returns like the first time and bounces with E:
+//     again = E tau^2 T1 / (1 - E tau^2 (1 - T1));
+// the share 1 - P beyond the cone is totally reflected and goes on bouncing on the base until it scatters
+// into the cone, which a rough base does sooner: escape K = e_out (1 + h) / 2 per bounce,
+// h = alpha^2 / (alpha^2 + ESCAPE_TRAP), and
+//     trapped = E K / (1 - E (r_in + e_out - K)).
+// first = tau^2 T1, later = tau^2 (P - T1) again + tau (1 - P) trapped (tau: the absorption along the
+// refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two,
+// trapped_share takes later's part of them.
+void lama_glossy_bounces(color albedo, color tau, float inside, float direct, color e_out, color r_in, float roughness, output color first_out, output color later_out)
+{
+    color E = clamp(albedo, 0.0, 1.0);
+    color tau2 = tau * tau;
+    color e_tau2 = E * tau2;
+    float a = lama_alpha(clamp(roughness, 0.0, 1.0));
+    color K = e_out * (0.5 + (((0.5 * a) * a) / ((a * a) + 0.048)));
+    first_out = tau2 * direct;
+    later_out = ((tau2 * (inside - direct)) * ((e_tau2 * direct) / max(1.0 - (e_tau2 * (1.0 - direct)), 1e-06))) + ((tau * (1.0 - inside)) * ((E * K) / max(1.0 - (E * ((r_in + e_out) - K)), 1e-06)));
 }
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
 // already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
 // base reflects first (its albedo E is the closure's own).
-//   glossy base: of the lobe the base reflects, the share P inside the escape cone leaves with
-//                T1 = P ((1 - F) x + (1 - F_avg)(1 - x)) (x: the share near the mirror direction,
-//                escape_in_cone); the in-cone rest P - T1 returns like the first time and bounces
-//                with E; the share 1 - P beyond the cone is totally reflected and goes on bouncing
-//                on the base until it scatters into the cone, which a rough base does sooner:
-//                escape K = e_out (1 + h) / 2 per bounce, h = alpha^2 / (alpha^2 + ESCAPE_TRAP).
-//                P = 1 / eta^2 + (1 - 1 / eta^2) x. A mirror (x = 1) gives tau^2 (1 - F) / (1 - E tau^2 F).
+//   glossy base: glossy_bounces' two parts, what leaves through the escape cone at once and what
+//                leaves after further bounces (cone_escape: P = 1 / eta^2 + (1 - 1 / eta^2) x, x the share
+//                near the mirror direction; a rough coat lets out less of it, rough_escape). A mirror
+//                (x = 1) under a smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F).
 //   diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
 //                inside: tau e_out / (1 - E r_in).
 // tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
 // diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
 // the native implementation, one node where the formula takes twenty).
-color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo)
+color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, float top_roughness)
 {
     float e = max(eta, 1.0);
     float r_b = clamp(base_roughness, 0.0, 1.0);
@@ -195,39 +243,39 @@ color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorpt
     color E = clamp(base_albedo, 0.0, 1.0);
     color tau = (x > 0.0) ? pow(clamp(absorption_color, 0.0, 1.0), x / lama_refracted_cos(cos_o, e)) : color(1.0);
     float F = clamp(fresnel_o, 0.0, 1.0);
-    color tau2 = tau * tau;
     color e_out_3;
     color r_in_4;
     lama_diffuse_exchange(e, absorption_color, x, e_out_3, r_in_4);
-    float a = lama_alpha(r_b);
     float inside_5;
     float direct_6;
-    lama_cone_escape(cos_o, F, e, r_b, inside_5, direct_6);
-    color e_tau2 = E * tau2;
-    color K = e_out_3 * (0.5 + (((0.5 * a) * a) / ((a * a) + 0.048)));
-    color w_lobe = (tau2 * (direct_6 + ((inside_5 - direct_6) * ((e_tau2 * direct_6) / max(1.0 - (e_tau2 * (1.0 - direct_6)), 1e-06))))) + ((tau * (1.0 - inside_5)) * ((E * K) / max(1.0 - (E * ((r_in_4 + e_out_3) - K)), 1e-06)));
+    lama_cone_escape(cos_o, F, e, r_b, top_roughness, inside_5, direct_6);
+    color first_7;
+    color later_8;
+    lama_glossy_bounces(E, tau, inside_5, direct_6, e_out_3, r_in_4, r_b, first_7, later_8);
+    color w_lobe = first_7 + later_8;
     color w_diffuse = (tau * e_out_3) / max(1.0 - (E * r_in_4), 1e-06);
     return mix(w_lobe, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
 }
 
 // Share of a glossy base's light under a coat of relative IOR eta that leaves only after further
 // bounces on the base -- returned by the coat's Fresnel inside the cone or trapped by total internal
-// reflection beyond it (coating_weight's terms, without absorption): (P - T1) again + (1 - P) trapped
-// over all of it. Each further bounce spreads the light by the base's slopes once more, so it leaves
+// reflection beyond it: glossy_bounces' later over all of it, without absorption (tau = 1, and
+// diffuse_exchange's e_out is then the hemispherical transmittance from inside, (1 - F_avg) / eta^2,
+// r_in = 1 - e_out). Each further bounce spreads the light by the base's slopes once more, so it leaves
 // in a wider lobe around the same mirror direction (trapped_alpha) where coating_weight's total puts
-// all of it in the first lobe. Without absorption diffuse_exchange's e_out is the hemispherical
-// transmittance from inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out. 0 at eta = 1.
+// all of it in the first lobe. The coat is taken as smooth (the conductor does not know its roughness).
+// 0 at eta = 1.
 color lama_trapped_share(float cos_o, float fresnel_o, float eta, float roughness, color albedo)
 {
     float e = max(eta, 1.0);
-    color E = clamp(albedo, 0.0, 1.0);
-    float inside_7;
-    float direct_8;
-    lama_cone_escape(cos_o, clamp(fresnel_o, 0.0, 1.0), e, roughness, inside_7, direct_8);
-    float a = lama_alpha(clamp(roughness, 0.0, 1.0));
-    float K = ((1.0 - lama_fresnel_average(e)) / (e * e)) * (0.5 + (((0.5 * a) * a) / ((a * a) + 0.048)));
-    color multi = ((inside_7 - direct_8) * ((E * direct_8) / max(1.0 - (E * (1.0 - direct_8)), 1e-06))) + ((1.0 - inside_7) * ((E * K) / max(1.0 - (E * (1.0 - K)), 1e-06)));
-    return multi / max(direct_8 + multi, 1e-06);
+    float inside_9;
+    float direct_10;
+    lama_cone_escape(cos_o, clamp(fresnel_o, 0.0, 1.0), e, roughness, 0.0, inside_9, direct_10);
+    float e_out = (1.0 - lama_fresnel_average(e)) / (e * e);
+    color first_11;
+    color later_12;
+    lama_glossy_bounces(albedo, 1.0, inside_9, direct_10, e_out, 1.0 - e_out, roughness, first_11, later_12);
+    return later_12 / max(first_11 + later_12, 1e-06);
 }
 
 // GGX alpha of the lobe the trapped light leaves in, from the first lobe's (seen_alpha): twice as
@@ -280,9 +328,9 @@ float lama_coat_eta(float top_ior, float outside_ior)
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
 // roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
 // topMix = 0 gives exactly the base. fresnel_o = F(cos_o, coat_eta).
-color lama_base_weight(float cos_o, float fresnel_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo)
+color lama_base_weight(float cos_o, float fresnel_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, float top_roughness)
 {
-    return mix(color(1.0), lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
+    return mix(color(1.0), lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, top_roughness), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
 }
 
 // Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:

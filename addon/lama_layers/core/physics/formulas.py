@@ -176,31 +176,101 @@ def escape_in_cone(o, cos_o: FLOAT, roughness: FLOAT, eta: FLOAT) -> FLOAT:
     return 1.0 / (1.0 + o.pow(o.max(w, 0.0), p))
 
 
+# The rough interface's transmission from inside: facets tilted beyond the critical angle reflect
+# what a smooth one would let out; at grazing those tilted toward the ray still do (rough_escape).
+ROUGH_ESCAPE_FLOOR = 0.013
+
+
+@formula
+def rough_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
+    """Share of the light inside a coat of relative IOR eta >= 1 and this roughness, heading up along the
+    refraction of an outside direction at cos_o (fresnel_o = F(cos_o, eta)), that the interface lets out
+    at once; exactly 1 - F for a smooth one. A facet transmits a ray within the critical angle theta_c of
+    its normal, so of GGX facets (alpha) a ray at theta' inside meets, about
+        g(tan theta_c) (g(tan(theta_c - theta')) + g(tan(theta_c + theta'))) / 2,  g(u) = u / sqrt(alpha^2 + u^2),
+    transmit, of the (1 + g(cot theta')) / 2 it can meet at all (at theta' = 0 that is g(tan theta_c)^2 =
+    1 / (1 + alpha^2 (eta^2 - 1)), the GGX slope disc of radius tan theta_c; about half at the critical
+    angle; all as eta -> 1, where no facet reflects); those that do let out 1 - F, or toward grazing,
+    where they face the ray more squarely than the surface, (1 - F_avg) alpha / (alpha + ROUGH_ESCAPE_FLOOR).
+    Against a random walk over
+    a multiple-scattering GGX microsurface (lab/lama_lab/escape.py: IOR 1.1-3, roughness 0.1-0.6, views
+    0-85 degrees): mean |error| 0.014, max 0.11 (IOR 1.1, roughness 0.6), where the smooth 1 - F is 0.12
+    off on average. What it keeps is reflected back toward the base."""
+    e = o.let("e", o.max(eta, 1.0 + ETA_EPS))
+    r = o.let("r", o.clamp(roughness, 0.0, 1.0))
+    a = o.let("a", r * r)  # not alpha()'s floor: exactly 1 - F when smooth
+    c = o.clamp(cos_o, 0.0, 1.0)
+    sp = o.let("sp", o.sqrt(o.max(1.0 - c * c, 0.0)) / e)  # sin theta'
+    tp = o.let("tp", sp / o.sqrt(o.max(1.0 - sp * sp, 1e-8)))  # tan theta'
+    tc = o.let("tc", 1.0 / o.sqrt(o.max(e * e - 1.0, 1e-8)))  # tan theta_c
+    a2 = o.let("a2", a * a)
+    # tan(theta_c -+ theta') = (tc -+ tp) / (1 +- tc tp); beyond 90 degrees (1 - tc tp <= 0) g is 1
+    d_minus = 1.0 + tc * tp
+    n_minus = o.max(tc - tp, 0.0)
+    g_minus = n_minus / o.sqrt(o.max(a2 * d_minus * d_minus + n_minus * n_minus, 1e-30))
+    d_plus = o.let("d_plus", 1.0 - tc * tp)
+    n_plus = tc + tp
+    g_plus = o.select(o.positive(d_plus), n_plus / o.sqrt(o.max(a2 * d_plus * d_plus + n_plus * n_plus, 1e-30)), 1.0)
+    # of the facets the ray can meet at all (those within 90 degrees of it: g(cot theta') in place of g_minus)
+    visible = 1.0 + 1.0 / o.sqrt(a2 * tp * tp + 1.0)
+    facets = (g_minus + g_plus) / (visible * o.sqrt(1.0 + a2 * (e * e - 1.0)))
+    smooth = o.let("smooth", 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
+    through = o.max(smooth, (1.0 - fresnel_average(o, e)) * a / (a + ROUGH_ESCAPE_FLOOR))
+    return o.select(o.gt(eta, 1.0 + ETA_EPS), facets * through, smooth)
+
+
 @formula(outputs=("inside", "direct"))
-def cone_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> (FLOAT, FLOAT):
-    """Of the lobe a glossy base of this roughness reflects under a smooth coat of relative IOR eta >= 1,
-    seen at cos_o outside (fresnel_o = F(cos_o, eta)): the share P inside the escape cone,
-    P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share T1 = P ((1 - F) x + (1 - F_avg)(1 - x)) that leaves
-    at once (x: the share near the mirror direction, escape_in_cone)."""
+def cone_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT,
+                top_roughness: FLOAT) -> (FLOAT, FLOAT):
+    """Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1 and
+    roughness top_roughness, seen at cos_o outside (fresnel_o = F(cos_o, eta)): the share P inside the
+    escape cone, P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share T1 = P (T x + (1 - F_avg)(1 - x)) that
+    leaves at once (x: the share near the mirror direction, escape_in_cone; T: what the interface lets
+    out of it, rough_escape, 1 - F when smooth)."""
     near = o.let("near", escape_in_cone(o, cos_o, roughness, eta))
     inv_e2 = 1.0 / (eta * eta)
     P = o.let("P", o.fma(1.0 - inv_e2, near, inv_e2))
-    return P, P * o.mix(1.0 - fresnel_average(o, eta), 1.0 - fresnel_o, near)
+    t = rough_escape(o, cos_o, fresnel_o, eta, top_roughness)
+    return P, P * o.mix(1.0 - fresnel_average(o, eta), t, near)
+
+
+@formula(outputs=("first", "later"))
+def glossy_bounces(o, albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, e_out: COLOR, r_in: COLOR,
+                   roughness: FLOAT) -> (COLOR, COLOR):
+    """The light a glossy base (this albedo E and roughness) sends out through a coat, per unit it reflects
+    first, split into what leaves at its first try and what leaves after further bounces on the base.
+    Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape);
+    the in-cone rest P - T1 returns like the first time and bounces with E:
+        again = E tau^2 T1 / (1 - E tau^2 (1 - T1));
+    the share 1 - P beyond the cone is totally reflected and goes on bouncing on the base until it scatters
+    into the cone, which a rough base does sooner: escape K = e_out (1 + h) / 2 per bounce,
+    h = alpha^2 / (alpha^2 + ESCAPE_TRAP), and
+        trapped = E K / (1 - E (r_in + e_out - K)).
+    first = tau^2 T1, later = tau^2 (P - T1) again + tau (1 - P) trapped (tau: the absorption along the
+    refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two,
+    trapped_share takes later's part of them."""
+    E = o.let("E", o.clamp(albedo, 0.0, 1.0))
+    P = o.let("P", inside)
+    T1 = o.let("T1", direct)
+    tau2 = o.let("tau2", tau * tau)
+    e_tau2 = o.let("e_tau2", E * tau2)
+    again = e_tau2 * T1 / o.max(1.0 - e_tau2 * (1.0 - T1), 1e-6)
+    a = o.let("a", alpha(o, o.clamp(roughness, 0.0, 1.0)))
+    K = o.let("K", e_out * (0.5 + 0.5 * a * a / (a * a + ESCAPE_TRAP)))
+    trapped = E * K / o.max(1.0 - E * (r_in + e_out - K), 1e-6)
+    return tau2 * T1, tau2 * (P - T1) * again + tau * (1.0 - P) * trapped
 
 
 @formula
 def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
-                   thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR) -> COLOR:
+                   thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR, top_roughness: FLOAT) -> COLOR:
     """Weight of the base under a coat beyond the view-side Fresnel that the top's layering
     already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
     base reflects first (its albedo E is the closure's own).
-      glossy base: of the lobe the base reflects, the share P inside the escape cone leaves with
-                   T1 = P ((1 - F) x + (1 - F_avg)(1 - x)) (x: the share near the mirror direction,
-                   escape_in_cone); the in-cone rest P - T1 returns like the first time and bounces
-                   with E; the share 1 - P beyond the cone is totally reflected and goes on bouncing
-                   on the base until it scatters into the cone, which a rough base does sooner:
-                   escape K = e_out (1 + h) / 2 per bounce, h = alpha^2 / (alpha^2 + ESCAPE_TRAP).
-                   P = 1 / eta^2 + (1 - 1 / eta^2) x. A mirror (x = 1) gives tau^2 (1 - F) / (1 - E tau^2 F).
+      glossy base: glossy_bounces' two parts, what leaves through the escape cone at once and what
+                   leaves after further bounces (cone_escape: P = 1 / eta^2 + (1 - 1 / eta^2) x, x the share
+                   near the mirror direction; a rough coat lets out less of it, rough_escape). A mirror
+                   (x = 1) under a smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F).
       diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
                    inside: tau e_out / (1 - E r_in).
     tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
@@ -214,16 +284,11 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
     path = o.pow(o.clamp(absorption_color, 0.0, 1.0), x / refracted_cos(o, cos_o, e))
     tau = o.let("tau", o.select(o.gt(x, 0.0), path, o.color(1.0)))
     F = o.let("F", o.clamp(fresnel_o, 0.0, 1.0))
-    tau2 = o.let("tau2", tau * tau)
     e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
     # glossy base
-    a = o.let("a", alpha(o, r_b))
-    P, T1 = cone_escape(o, cos_o, F, e, r_b)
-    e_tau2 = o.let("e_tau2", E * tau2)
-    again = e_tau2 * T1 / o.max(1.0 - e_tau2 * (1.0 - T1), 1e-6)
-    K = o.let("K", e_out * (0.5 + 0.5 * a * a / (a * a + ESCAPE_TRAP)))
-    trapped = E * K / o.max(1.0 - E * (r_in + e_out - K), 1e-6)
-    w_lobe = o.let("w_lobe", tau2 * (T1 + (P - T1) * again) + tau * (1.0 - P) * trapped)
+    P, T1 = cone_escape(o, cos_o, F, e, r_b, top_roughness)
+    first, later = glossy_bounces(o, E, tau, P, T1, e_out, r_in, r_b)
+    w_lobe = o.let("w_lobe", first + later)
     # diffuse base
     w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - E * r_in, 1e-6))
     return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0))
@@ -233,20 +298,17 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
 def trapped_share(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT, albedo: COLOR) -> COLOR:
     """Share of a glossy base's light under a coat of relative IOR eta that leaves only after further
     bounces on the base -- returned by the coat's Fresnel inside the cone or trapped by total internal
-    reflection beyond it (coating_weight's terms, without absorption): (P - T1) again + (1 - P) trapped
-    over all of it. Each further bounce spreads the light by the base's slopes once more, so it leaves
+    reflection beyond it: glossy_bounces' later over all of it, without absorption (tau = 1, and
+    diffuse_exchange's e_out is then the hemispherical transmittance from inside, (1 - F_avg) / eta^2,
+    r_in = 1 - e_out). Each further bounce spreads the light by the base's slopes once more, so it leaves
     in a wider lobe around the same mirror direction (trapped_alpha) where coating_weight's total puts
-    all of it in the first lobe. Without absorption diffuse_exchange's e_out is the hemispherical
-    transmittance from inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out. 0 at eta = 1."""
+    all of it in the first lobe. The coat is taken as smooth (the conductor does not know its roughness).
+    0 at eta = 1."""
     e = o.let("e", o.max(eta, 1.0))
-    E = o.let("E", o.clamp(albedo, 0.0, 1.0))
-    P, T1 = cone_escape(o, cos_o, o.clamp(fresnel_o, 0.0, 1.0), e, roughness)
-    again = E * T1 / o.max(1.0 - E * (1.0 - T1), 1e-6)
-    a = o.let("a", alpha(o, o.clamp(roughness, 0.0, 1.0)))
-    K = o.let("K", (1.0 - fresnel_average(o, e)) / (e * e) * (0.5 + 0.5 * a * a / (a * a + ESCAPE_TRAP)))
-    trapped = E * K / o.max(1.0 - E * (1.0 - K), 1e-6)
-    multi = o.let("multi", (P - T1) * again + (1.0 - P) * trapped)
-    return multi / o.max(T1 + multi, 1e-6)
+    P, T1 = cone_escape(o, cos_o, o.clamp(fresnel_o, 0.0, 1.0), e, roughness, 0.0)
+    e_out = o.let("e_out", (1.0 - fresnel_average(o, e)) / (e * e))
+    first, later = glossy_bounces(o, albedo, 1.0, P, T1, e_out, 1.0 - e_out, roughness)
+    return later / o.max(first + later, 1e-6)
 
 
 @formula
@@ -309,13 +371,13 @@ def coat_eta(o, top_ior: FLOAT, outside_ior: FLOAT) -> FLOAT:
 @formula
 def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, coating: FLOAT, top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT,
                 absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT, base_roughness: FLOAT,
-                base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR) -> COLOR:
+                base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR, top_roughness: FLOAT) -> COLOR:
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
     roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
     topMix = 0 gives exactly the base. fresnel_o = F(cos_o, coat_eta)."""
     r_b = o.max(o.max(base_roughness, base_floor), base_is_diffuse)
     w = coating_weight(o, cos_o, fresnel_o, coat_eta(o, top_ior, outside_ior), absorption_color, absorption_radius,
-                       thickness, r_b, base_albedo)
+                       thickness, r_b, base_albedo, top_roughness)
     m = o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0)
     return o.mix(o.color(1.0), w, m)
 

@@ -48,4 +48,4 @@ def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorptio
     return evaluate(F.base_weight, cos_o=cos_o, fresnel_o=fresnel_o, coating=c, top_mix=top_mix, top_ior=top_ior,
                     outside_ior=outside_ior, absorption_color=absorption_color, absorption_radius=absorption_radius,
                     thickness=top_thickness, base_roughness=base_roughness, base_floor=floor,
-                    base_is_diffuse=float(base_is_diffuse), base_albedo=base_albedo)
+                    base_is_diffuse=float(base_is_diffuse), base_albedo=base_albedo, top_roughness=top_roughness)
