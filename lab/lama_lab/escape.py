@@ -179,16 +179,6 @@ def fit_error(t, theta=None):
     return float(np.sqrt(np.mean(we ** 2))), float(np.abs(err).mean()), float(np.abs(we).max())
 
 
-if __name__ == "__main__":
-    t, _ = table()
-    def report(label, theta, err):
-        print(f"{label} ESCAPE_FIT = {theta}  weighted RMS {err[0]:.4f}, mean {err[1]:.4f}, weighted max {err[2]:.3f}")
-
-    report("shipped ", F.ESCAPE_FIT, fit_error(t))
-    th = fit(t)
-    report("refitted", tuple(round(float(x), 4) for x in th), fit_error(t, th))
-
-
 def rough_transmission(cos_o, eta, roughness, paths=20000, seed=0):
     """Share of the light inside a coat of relative IOR eta and this roughness, heading up along the
     refraction of an outside direction at cos_o, that the interface lets out at once: the random walk
@@ -200,3 +190,14 @@ def rough_transmission(cos_o, eta, roughness, paths=20000, seed=0):
     w = np.tile([sin_t, 0.0, np.sqrt(1.0 - sin_t * sin_t)], (paths, 1))
     out, ok = st._micro_walk(np.random.default_rng(seed), w, np.ones((paths, 3)), max(roughness, 1e-3) ** 2, eta=eta)
     return float((ok & (out[:, 2] > 0)).mean())
+
+
+if __name__ == "__main__":
+    t, _ = table()
+    def report(label, theta, err):
+        print(f"{label} ESCAPE_FIT = {theta}  weighted RMS {err[0]:.4f}, mean {err[1]:.4f}, weighted max {err[2]:.3f}")
+
+    report("shipped ", F.ESCAPE_FIT, fit_error(t))
+    th = fit(t)
+    report("refitted", tuple(round(float(x), 4) for x in th), fit_error(t, th))
+
