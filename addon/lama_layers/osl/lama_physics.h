@@ -187,17 +187,17 @@ float lama_rough_escape(float cos_o, float fresnel_o, float eta, float roughness
     return (eta > 1.0001) ? (((max(tc - tp, 0.0) / sqrt(max(((a2 * (1.0 + (tc * tp))) * (1.0 + (tc * tp))) + (max(tc - tp, 0.0) * max(tc - tp, 0.0)), 1e-30))) + (step(1e-38, d_plus) ? (tc + tp) / sqrt(max(((a2 * d_plus) * d_plus) + ((tc + tp) * (tc + tp)), 1e-30)) : 1.0)) / ((1.0 + (1.0 / sqrt(((a2 * tp) * tp) + 1.0))) * sqrt(1.0 + (a2 * ((e * e) - 1.0))))) * max(smooth, ((1.0 - lama_fresnel_average(e)) * a) / (a + 0.013)) : smooth;
 }
 
-// Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1 and
-// roughness top_roughness, seen at cos_o outside (fresnel_o = F(cos_o, eta)): the share P inside the
-// escape cone, P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share T1 = P (T x + (1 - F_avg)(1 - x)) that
-// leaves at once (x: the share near the mirror direction, escape_in_cone; T: what the interface lets
-// out of it, rough_escape, 1 - F when smooth).
-void lama_cone_escape(float cos_o, float fresnel_o, float eta, float roughness, float top_roughness, output float inside_out, output float direct_out)
+// Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1, seen at
+// cos_o outside: the share P inside the escape cone, P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share
+// T1 = P (T x + (1 - F_avg)(1 - x)) that leaves at once (x: the share near the mirror direction,
+// escape_in_cone; T = through: what the coat lets out of it, 1 - F(cos_o, eta) when smooth,
+// rough_escape when rough).
+void lama_cone_escape(float cos_o, float eta, float roughness, float through, output float inside_out, output float direct_out)
 {
     float near = lama_escape_in_cone(cos_o, roughness, eta);
     float P = ((1.0 - (1.0 / (eta * eta))) * near) + (1.0 / (eta * eta));
     inside_out = P;
-    direct_out = P * mix(1.0 - lama_fresnel_average(eta), lama_rough_escape(cos_o, fresnel_o, eta, top_roughness), near);
+    direct_out = P * mix(1.0 - lama_fresnel_average(eta), through, near);
 }
 
 // The light a glossy base (this albedo E and roughness) sends out through a coat, per unit it reflects
@@ -248,7 +248,7 @@ color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorpt
     lama_diffuse_exchange(e, absorption_color, x, e_out_3, r_in_4);
     float inside_5;
     float direct_6;
-    lama_cone_escape(cos_o, F, e, r_b, top_roughness, inside_5, direct_6);
+    lama_cone_escape(cos_o, e, r_b, lama_rough_escape(cos_o, F, e, top_roughness), inside_5, direct_6);
     color first_7;
     color later_8;
     lama_glossy_bounces(E, tau, inside_5, direct_6, e_out_3, r_in_4, r_b, first_7, later_8);
@@ -270,7 +270,7 @@ color lama_trapped_share(float cos_o, float fresnel_o, float eta, float roughnes
     float e = max(eta, 1.0);
     float inside_9;
     float direct_10;
-    lama_cone_escape(cos_o, clamp(fresnel_o, 0.0, 1.0), e, roughness, 0.0, inside_9, direct_10);
+    lama_cone_escape(cos_o, e, roughness, 1.0 - clamp(fresnel_o, 0.0, 1.0), inside_9, direct_10);
     float e_out = (1.0 - lama_fresnel_average(e)) / (e * e);
     color first_11;
     color later_12;
@@ -421,15 +421,15 @@ color lama_conductor_albedo(color n, color k, color tint)
 }
 
 // Cosine-weighted hemispherical average of a conductor's Fresnel, 2 int_0^1 F(mu) mu dmu, for a
-// complex IOR n + ik relative to the medium above (4-point Gauss-Legendre: within 5e-4 of the
-// integral for gold under IOR 1-3, a dielectric n = 3 and k up to 10).
+// complex IOR n + ik relative to the medium above (3-point Gauss-Legendre: within 1.2e-3 of the
+// integral for gold, copper, silver, aluminium and iron under IOR 1-3; 4 points, 5e-4, cost a fourth
+// of the layer's native weight more for a second-order term).
 color lama_conductor_fresnel_average(color n, color k)
 {
-    color favg = color(0.0) + (0.02415220341283324 * lama_fresnel_conductor(0.06943184420297371, n, k));
-    color favg_2 = favg + (0.21521408227178498 * lama_fresnel_conductor(0.33000947820757187, n, k));
-    color favg_3 = favg_2 + (0.4369310725907611 * lama_fresnel_conductor(0.6699905217924281, n, k));
-    color favg_4 = favg_3 + (0.32370264172462054 * lama_fresnel_conductor(0.9305681557970262, n, k));
-    return favg_4;
+    color favg = color(0.0) + (0.06261203632181017 * lama_fresnel_conductor(0.1127016653792583, n, k));
+    color favg_2 = favg + (0.4444444444444444 * lama_fresnel_conductor(0.5, n, k));
+    color favg_3 = favg_2 + (0.4929435192337454 * lama_fresnel_conductor(0.8872983346207417, n, k));
+    return favg_3;
 }
 
 // The albedo a coat of absolute IOR ``ior`` sees its base with in the inter-reflections

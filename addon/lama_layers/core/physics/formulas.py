@@ -220,18 +220,16 @@ def rough_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT
 
 
 @formula(outputs=("inside", "direct"))
-def cone_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT,
-                top_roughness: FLOAT) -> (FLOAT, FLOAT):
-    """Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1 and
-    roughness top_roughness, seen at cos_o outside (fresnel_o = F(cos_o, eta)): the share P inside the
-    escape cone, P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share T1 = P (T x + (1 - F_avg)(1 - x)) that
-    leaves at once (x: the share near the mirror direction, escape_in_cone; T: what the interface lets
-    out of it, rough_escape, 1 - F when smooth)."""
+def cone_escape(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT, through: FLOAT) -> (FLOAT, FLOAT):
+    """Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1, seen at
+    cos_o outside: the share P inside the escape cone, P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share
+    T1 = P (T x + (1 - F_avg)(1 - x)) that leaves at once (x: the share near the mirror direction,
+    escape_in_cone; T = through: what the coat lets out of it, 1 - F(cos_o, eta) when smooth,
+    rough_escape when rough)."""
     near = o.let("near", escape_in_cone(o, cos_o, roughness, eta))
     inv_e2 = 1.0 / (eta * eta)
     P = o.let("P", o.fma(1.0 - inv_e2, near, inv_e2))
-    t = rough_escape(o, cos_o, fresnel_o, eta, top_roughness)
-    return P, P * o.mix(1.0 - fresnel_average(o, eta), t, near)
+    return P, P * o.mix(1.0 - fresnel_average(o, eta), through, near)
 
 
 @formula(outputs=("first", "later"))
@@ -286,7 +284,7 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
     F = o.let("F", o.clamp(fresnel_o, 0.0, 1.0))
     e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
     # glossy base
-    P, T1 = cone_escape(o, cos_o, F, e, r_b, top_roughness)
+    P, T1 = cone_escape(o, cos_o, e, r_b, rough_escape(o, cos_o, F, e, top_roughness))
     first, later = glossy_bounces(o, E, tau, P, T1, e_out, r_in, r_b)
     w_lobe = o.let("w_lobe", first + later)
     # diffuse base
@@ -305,7 +303,7 @@ def trapped_share(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOA
     all of it in the first lobe. The coat is taken as smooth (the conductor does not know its roughness).
     0 at eta = 1."""
     e = o.let("e", o.max(eta, 1.0))
-    P, T1 = cone_escape(o, cos_o, o.clamp(fresnel_o, 0.0, 1.0), e, roughness, 0.0)
+    P, T1 = cone_escape(o, cos_o, e, roughness, 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
     e_out = o.let("e_out", (1.0 - fresnel_average(o, e)) / (e * e))
     first, later = glossy_bounces(o, albedo, 1.0, P, T1, e_out, 1.0 - e_out, roughness)
     return later / o.max(first + later, 1e-6)
@@ -492,15 +490,21 @@ def conductor_albedo(o, n: COLOR, k: COLOR, tint: COLOR) -> COLOR:
     return o.clamp(tint, 0.0, 1.0) * num / o.max((n + 1.0) * (n + 1.0) + k * k, 1e-6)
 
 
+# 3-point Gauss-Legendre nodes and weights on [-1, 1].
+_GL3_X = (-0.7745966692414834, 0.0, 0.7745966692414834)
+_GL3_W = (0.5555555555555556, 0.8888888888888888, 0.5555555555555556)
+
+
 @formula
 def conductor_fresnel_average(o, n: COLOR, k: COLOR) -> COLOR:
     """Cosine-weighted hemispherical average of a conductor's Fresnel, 2 int_0^1 F(mu) mu dmu, for a
-    complex IOR n + ik relative to the medium above (4-point Gauss-Legendre: within 5e-4 of the
-    integral for gold under IOR 1-3, a dielectric n = 3 and k up to 10)."""
+    complex IOR n + ik relative to the medium above (3-point Gauss-Legendre: within 1.2e-3 of the
+    integral for gold, copper, silver, aluminium and iron under IOR 1-3; 4 points, 5e-4, cost a fourth
+    of the layer's native weight more for a second-order term)."""
     total = o.color(0.0)
-    for i in range(4):
-        m = 0.5 * (_GL_X[i] + 1.0)
-        total = o.let("favg", total + (_GL_W[i] * m) * fresnel_conductor(o, m, n, k))
+    for i in range(3):
+        m = 0.5 * (_GL3_X[i] + 1.0)
+        total = o.let("favg", total + (_GL3_W[i] * m) * fresnel_conductor(o, m, n, k))
     return total
 
 
