@@ -192,10 +192,10 @@ def rough_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT
     1 / (1 + alpha^2 (eta^2 - 1)), the GGX slope disc of radius tan theta_c; about half at the critical
     angle; all as eta -> 1, where no facet reflects); those that do let out 1 - F, or toward grazing,
     where they face the ray more squarely than the surface, (1 - F_avg) alpha / (alpha + ROUGH_ESCAPE_FLOOR).
-    Against a random walk over
-    a multiple-scattering GGX microsurface (lab/lama_lab/escape.py: IOR 1.1-3, roughness 0.1-0.6, views
-    0-85 degrees): mean |error| 0.014, max 0.11 (IOR 1.1, roughness 0.6), where the smooth 1 - F is 0.12
-    off on average. What it keeps is reflected back toward the base."""
+    Against a random walk over a multiple-scattering GGX microsurface (escape.rough_transmission in
+    lab/lama_lab/escape.py: IOR 1.1-3, roughness 0.1-0.6, views 0-85 degrees): mean |error| 0.014, max 0.11
+    (IOR 1.1, roughness 0.6), where the smooth 1 - F is 0.12 off on average. What it keeps is reflected
+    back toward the base."""
     e = o.let("e", o.max(eta, 1.0 + ETA_EPS))
     r = o.let("r", o.clamp(roughness, 0.0, 1.0))
     a = o.let("a", r * r)  # not alpha()'s floor: exactly 1 - F when smooth
@@ -499,8 +499,8 @@ _GL3_W = (0.5555555555555556, 0.8888888888888888, 0.5555555555555556)
 def conductor_fresnel_average(o, n: COLOR, k: COLOR) -> COLOR:
     """Cosine-weighted hemispherical average of a conductor's Fresnel, 2 int_0^1 F(mu) mu dmu, for a
     complex IOR n + ik relative to the medium above (3-point Gauss-Legendre: within 1.2e-3 of the
-    integral for gold, copper, silver, aluminium and iron under IOR 1-3; 4 points, 5e-4, cost a fourth
-    of the layer's native weight more for a second-order term)."""
+    integral for gold, copper, silver, aluminium and iron under IOR 1-3; a fourth point, 5e-4, would be
+    75 more shader nodes for a second-order term)."""
     total = o.color(0.0)
     for i in range(3):
         m = 0.5 * (_GL3_X[i] + 1.0)
