@@ -98,8 +98,7 @@ def test_05_rough_coat_lets_out_less_than_a_smooth_one():
 
 def test_06_rough_escape_limits():
     """Smooth: exactly 1 - F. IOR 1 (no interface): everything, however rough. At normal view:
-    1 / (1 + alpha^2 (eta^2 - 1)) of 1 - F, the GGX slopes within the critical angle. Never above 1, and
-    never more than the smooth coat lets out at normal view (where no facet faces the ray better)."""
+    1 / (1 + alpha^2 (eta^2 - 1)) of 1 - F, the GGX slopes within the critical angle. Always within [0, 1]."""
     for eta in (1.1, 1.5, 3.0):
         for c in (1.0, 0.5, 0.1, 0.0):
             t, fo = _rough_escape(c, eta, 0.0)
