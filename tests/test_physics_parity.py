@@ -56,6 +56,9 @@ DOMAINS = {
     "ior": lambda n: _with(IOR_EDGES, n, 1.0, 3.0),
     "top_ior": lambda n: _with(IOR_EDGES, n, 1.0, 3.0),
     "outside_ior": lambda n: _with((1.0, 1.5, 3.0), n, 1.0, 3.0),
+    "surface_ior": lambda n: _with(IOR_EDGES + (0.0,), n, 1.0, 3.0),
+    # the cosine of a coat's critical angle inside, sqrt(1 - 1 / eta^2)
+    "mu_c": lambda n: _with((0.0, 0.943), n, 0.0, 0.943),
     "roughness": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     "top_roughness": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     "base_roughness": lambda n: _with((0.0, 1.0, 0.5), n, 0.0, 1.0),
@@ -82,6 +85,8 @@ DOMAINS = {
     "base_albedo": lambda n: _colors(n),
     "top_albedo": lambda n: _colors(n),
     "albedo": lambda n: _colors(n),
+    "trapped_albedo": lambda n: _colors(n),
+    "coat_albedo": lambda n: _colors(n),
     "conductor_n": lambda n: _colors(n, 0.0, 3.0, extremes=((0, 0, 0), (0.18, 0.42, 1.37), (1.0, 1.0, 1.0))),
     "conductor_k": lambda n: _colors(n, 0.0, 5.0, extremes=((0, 0, 0), (3.42, 2.35, 1.77), (0.0, 5.0, 0.0))),
     "share": lambda n: _colors(n),

@@ -66,19 +66,53 @@ def test_04_limits():
 
 
 def test_05_albedo_under_a_coat():
-    """A conductor's albedo under a coat is its relative Fresnel averaged over the hemisphere, times its
-    tint; at IOR 1 the average in air; any other material's albedo passes unchanged."""
+    """A conductor's albedos under a coat are its relative Fresnel averaged over the hemisphere (returned
+    light) and over the directions beyond the coat's escape cone (trapped light), times its tint; at IOR 1
+    the first is the average in air; any other material's albedo passes unchanged."""
     n, k = np.array([0.18299, 0.42108, 1.3734]), np.array([3.4242, 2.3459, 1.7704])
     tint = np.array([0.9, 0.8, 1.0])
     f0 = evaluate(F.conductor_albedo, n=n, k=k, tint=tint)
-    mu = (np.arange(2000) + 0.5) / 2000
+    mu = (np.arange(4000) + 0.5) / 4000
     for ior in (1.0, 1.5, 3.0):
         fr = np.array([evaluate(F.fresnel_conductor, cos_i=m, n=n / ior, k=k / ior) for m in mu])
-        favg = (fr * (2 * mu / mu.size)[:, None]).sum(axis=0)
-        got = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, ior=ior)
-        np.testing.assert_allclose(got, tint * favg, atol=1e-3)
-    got = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, ior=3.0)
-    assert got[2] > f0[2] and got[0] < f0[0], "under a dense coat gold is less saturated than its F0 in air"
+        w = (2 * mu / mu.size)[:, None]
+        favg = (fr * w).sum(axis=0)
+        returned, trapped = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, surface_ior=1.0,
+                                     ior=ior)
+        np.testing.assert_allclose(returned, tint * favg, atol=1.5e-3)
+        if ior > 1.0:
+            beyond = mu < np.sqrt(1 - 1 / ior**2)
+            fbeyond = (fr * w)[beyond].sum(axis=0) / (w[beyond].sum())
+            np.testing.assert_allclose(trapped, tint * fbeyond, atol=1.5e-3)
+            assert np.all(trapped > returned), "beyond the cone a metal reflects more than on average"
+    returned, _ = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, surface_ior=1.0, ior=3.0)
+    assert returned[2] > f0[2] and returned[0] < f0[0], "under a dense coat gold is less saturated than in air"
     diffuse = np.array([0.8, 0.6, 0.3])
-    np.testing.assert_array_equal(evaluate(F.albedo_under, albedo=diffuse, conductor_n=np.zeros(3),
-                                           conductor_k=np.zeros(3), ior=2.0), diffuse)
+    for got in evaluate(F.albedo_under, albedo=diffuse, conductor_n=np.zeros(3), conductor_k=np.zeros(3),
+                        surface_ior=1.0, ior=2.0):
+        np.testing.assert_array_equal(got, diffuse)
+
+
+def test_06_a_layer_seen_through_its_top():
+    """A layer's albedo (seen from inside its top) under a coat: the top's interface, relative to the coat,
+    over it as a diffuse exchange. No interface (the same IOR above) gives the albedo unchanged; a black
+    interior gives the interface's average Fresnel; a white one loses nothing; in between it matches
+    the exact diffuse exchange (exact.coated_lambert_albedo's hemispherical average, no absorption)."""
+    from lama_lab import exact
+
+    a = np.array([0.0, 0.4, 1.0])
+    zeros = np.zeros(3)
+    for coat in (1.0, 1.5, 2.2):
+        r, t = evaluate(F.albedo_under, albedo=a, conductor_n=zeros, conductor_k=zeros, surface_ior=coat, ior=coat)
+        np.testing.assert_allclose(r, a, atol=1e-6)
+        np.testing.assert_array_equal(r, t)
+    for surface, coat in ((1.8, 1.5), (1.5, 1.0), (2.5, 1.0)):
+        got, _ = evaluate(F.albedo_under, albedo=a, conductor_n=zeros, conductor_k=zeros, surface_ior=surface,
+                          ior=coat)
+        eta = surface / coat
+        f_avg = float(evaluate(F.fresnel_average, eta=eta))
+        assert abs(got[0] - f_avg) < 1e-6 and abs(got[2] - 1.0) < 1e-6, (surface, coat, got)
+        mu = (np.arange(400) + 0.5) / 400
+        lambert = exact.coated_lambert_albedo(mu, eta, 0.4)[:, 0]
+        expect = float(np.sum(2 * mu * lambert) / mu.size)
+        assert abs(got[1] - expect) < 0.01, (surface, coat, got, expect)

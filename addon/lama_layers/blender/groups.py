@@ -518,8 +518,9 @@ def _build_layer(tree, kind="layer"):
     coating, rough = flags.outputs[0], flags.outputs[1]
 
     # the albedo the top sees its base with (a conductor's made relative to the top)
-    albedo = b.formula(F.albedo_under, [base.outputs["albedo"], base.outputs["conductor_n"],
-                                        base.outputs["conductor_k"], top.outputs["ior"]], -1300, -200)
+    albedo, trapped_albedo = b.formula(F.albedo_under, [base.outputs["albedo"], base.outputs["conductor_n"],
+                                                        base.outputs["conductor_k"], base.outputs["surface_ior"],
+                                                        top.outputs["ior"]], -1300, -200)
     builds = {}
     for depth in range(protocol.DEPTH):
         y = -1400 * depth
@@ -538,7 +539,8 @@ def _build_layer(tree, kind="layer"):
         weight = b.formula(F.base_weight, [cos_o, fresnel, coating, mix, top.outputs["ior"], s["outside_ior"],
                                            top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness,
                                            base.outputs["roughness"], floor, base.outputs["is_diffuse"],
-                                           albedo, top.outputs["roughness"]], -400, y - 300, label="base weight")
+                                           albedo, trapped_albedo, top.outputs["roughness"]], -400, y - 300,
+                           label="base weight")
         tint = b.node("ShaderNodeVectorMath", -150, y - 300, operation="MULTIPLY", label="base tint")
         b.links.new(s["coat_tint"], tint.inputs[0])
         b.links.new(weight, tint.inputs[1])
@@ -564,7 +566,10 @@ def _build_layer(tree, kind="layer"):
                                                    base.outputs["is_diffuse"]], 1800, 800),
         "absorption_color": base.outputs["absorption_color"],
         "absorption_radius": base.outputs["absorption_radius"],
-        "albedo": b.formula(F.layer_albedo, [mix, top.outputs["albedo"], base.outputs["albedo"]], 1800, 600),
+        "albedo": b.formula(F.layer_albedo, [mix, top.outputs["ior"], top.outputs["albedo"], base.outputs["albedo"],
+                                             albedo, top.outputs["absorption_color"], top.outputs["absorption_radius"],
+                                             thickness], 1800, 600),
+        "surface_ior": b.formula(F.lerp, [base.outputs["surface_ior"], top.outputs["ior"], mix], 1800, 500),
         "is_diffuse": top.outputs["is_diffuse"],
         "normal": top.outputs["normal"],
     }

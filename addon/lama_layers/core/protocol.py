@@ -30,7 +30,7 @@ Bump VERSION whenever a field is added, removed, renamed or retyped.
 
 from dataclasses import dataclass
 
-VERSION = 4  # 4: conductor_n, conductor_k; 3: depth-indexed builds, coat_tint and coated, plain node groups
+VERSION = 5  # 5: surface_ior; 4: conductor_n, conductor_k; 3: depth-indexed builds, coat_tint and coated, plain node groups
 DEPTH = 8
 
 
@@ -75,7 +75,11 @@ FIELDS = (
     Field("absorption_color", "VECTOR", (1.0, 1.0, 1.0),
           "Transmittance reached after absorption_radius of travel through the interior."),
     Field("absorption_radius", "FLOAT", 1.0, "Distance (world units) at which absorption_color is reached."),
-    Field("albedo", "VECTOR", (0.0, 0.0, 0.0), "Rough estimate of the hemispherical albedo, for inter-reflection."),
+    Field("albedo", "VECTOR", (0.0, 0.0, 0.0),
+          "Rough estimate of the hemispherical albedo, for inter-reflection; for a layer seen from inside its top "
+          "(formulas.layer_albedo), whose interface the layer above adds (surface_ior)."),
+    Field("surface_ior", "FLOAT", 1.0,
+          "A layer's top's IOR, the interface light from above meets over `albedo` (1: none, or already in it)."),
     Field("conductor_n", "VECTOR", (0.0, 0.0, 0.0),
           "A conductor's complex IOR in vacuum, real part (0 for every other material): a coat above makes it "
           "relative to its own IOR for the inter-reflections (formulas.albedo_under)."),

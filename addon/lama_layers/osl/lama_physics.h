@@ -178,13 +178,18 @@ float lama_rough_escape(float cos_o, float fresnel_o, float eta, float roughness
     float e = max(eta, 1.0001);
     float r = clamp(roughness, 0.0, 1.0);
     float a = r * r;
-    float sp = sqrt(max(1.0 - (clamp(cos_o, 0.0, 1.0) * clamp(cos_o, 0.0, 1.0)), 0.0)) / e;
-    float tp = sp / sqrt(max(1.0 - (sp * sp), 1e-08));
-    float tc = 1.0 / sqrt(max((e * e) - 1.0, 1e-08));
+    float c = clamp(cos_o, 0.0, 1.0);
+    float c2 = c * c;
+    float e2m1 = max((e * e) - 1.0, 1e-08);
+    float q = e2m1 + c2;
+    float tp = sqrt(max(1.0 - c2, 0.0) / q);
+    float tc = 1.0 / sqrt(e2m1);
+    float tctp = tc * tp;
     float a2 = a * a;
-    float d_plus = 1.0 - (tc * tp);
+    float n_plus = tc + tp;
+    float d_plus = 1.0 - tctp;
     float smooth = 1.0 - clamp(fresnel_o, 0.0, 1.0);
-    return (eta > 1.0001) ? (((max(tc - tp, 0.0) / sqrt(max(((a2 * (1.0 + (tc * tp))) * (1.0 + (tc * tp))) + (max(tc - tp, 0.0) * max(tc - tp, 0.0)), 1e-30))) + (step(1e-38, d_plus) ? (tc + tp) / sqrt(max(((a2 * d_plus) * d_plus) + ((tc + tp) * (tc + tp)), 1e-30)) : 1.0)) / ((1.0 + (1.0 / sqrt(((a2 * tp) * tp) + 1.0))) * sqrt(1.0 + (a2 * ((e * e) - 1.0))))) * max(smooth, ((1.0 - lama_fresnel_average(e)) * a) / (a + 0.013)) : smooth;
+    return (eta > 1.0001) ? (((((c2 * (e * e)) / ((e2m1 * q) * n_plus)) / sqrt(max(((a2 * (1.0 + tctp)) * (1.0 + tctp)) + (((c2 * (e * e)) / ((e2m1 * q) * n_plus)) * ((c2 * (e * e)) / ((e2m1 * q) * n_plus))), 1e-30))) + (step(1e-38, d_plus) ? n_plus / sqrt(max(((a2 * d_plus) * d_plus) + (n_plus * n_plus), 1e-30)) : 1.0)) / ((1.0 + (1.0 / sqrt(((a2 * tp) * tp) + 1.0))) * sqrt(1.0 + (a2 * ((e * e) - 1.0))))) * max(smooth, ((1.0 - lama_fresnel_average(e)) * a) / (a + 0.013)) : smooth;
 }
 
 // Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1, seen at
@@ -208,19 +213,21 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 // the share 1 - P beyond the cone is totally reflected and goes on bouncing on the base until it scatters
 // into the cone, which a rough base does sooner: escape K = e_out (1 + h) / 2 per bounce,
 // h = alpha^2 / (alpha^2 + ESCAPE_TRAP), and
-//     trapped = E K / (1 - E (r_in + e_out - K)).
+//     trapped = E' K / (1 - E' (r_in + e_out - K)),
+// E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under).
 // first = tau^2 T1, later = tau^2 (P - T1) again + tau (1 - P) trapped (tau: the absorption along the
 // refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two,
 // trapped_share takes later's part of them.
-void lama_glossy_bounces(color albedo, color tau, float inside, float direct, color e_out, color r_in, float roughness, output color first_out, output color later_out)
+void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, color e_out, color r_in, float roughness, output color first_out, output color later_out)
 {
     color E = clamp(albedo, 0.0, 1.0);
     color tau2 = tau * tau;
     color e_tau2 = E * tau2;
     float a = lama_alpha(clamp(roughness, 0.0, 1.0));
     color K = e_out * (0.5 + (((0.5 * a) * a) / ((a * a) + 0.048)));
+    color Et = clamp(trapped_albedo, 0.0, 1.0);
     first_out = tau2 * direct;
-    later_out = ((tau2 * (inside - direct)) * ((e_tau2 * direct) / max(1.0 - (e_tau2 * (1.0 - direct)), 1e-06))) + ((tau * (1.0 - inside)) * ((E * K) / max(1.0 - (E * ((r_in + e_out) - K)), 1e-06)));
+    later_out = ((tau2 * (inside - direct)) * ((e_tau2 * direct) / max(1.0 - (e_tau2 * (1.0 - direct)), 1e-06))) + ((tau * (1.0 - inside)) * ((Et * K) / max(1.0 - (Et * ((r_in + e_out) - K)), 1e-06)));
 }
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
@@ -235,7 +242,7 @@ void lama_glossy_bounces(color albedo, color tau, float inside, float direct, co
 // tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
 // diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
 // the native implementation, one node where the formula takes twenty).
-color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, float top_roughness)
+color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, color trapped_albedo, float top_roughness)
 {
     float e = max(eta, 1.0);
     float r_b = clamp(base_roughness, 0.0, 1.0);
@@ -249,11 +256,12 @@ color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorpt
     float inside_5;
     float direct_6;
     lama_cone_escape(cos_o, e, r_b, lama_rough_escape(cos_o, F, e, top_roughness), inside_5, direct_6);
+    color Et = clamp(trapped_albedo, 0.0, 1.0);
     color first_7;
     color later_8;
-    lama_glossy_bounces(E, tau, inside_5, direct_6, e_out_3, r_in_4, r_b, first_7, later_8);
+    lama_glossy_bounces(E, Et, tau, inside_5, direct_6, e_out_3, r_in_4, r_b, first_7, later_8);
     color w_lobe = first_7 + later_8;
-    color w_diffuse = (tau * e_out_3) / max(1.0 - (E * r_in_4), 1e-06);
+    color w_diffuse = (tau * e_out_3) / max(1.0 - (Et * r_in_4), 1e-06);
     return mix(w_lobe, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
 }
 
@@ -274,7 +282,7 @@ color lama_trapped_share(float cos_o, float fresnel_o, float eta, float roughnes
     float e_out = (1.0 - lama_fresnel_average(e)) / (e * e);
     color first_11;
     color later_12;
-    lama_glossy_bounces(albedo, 1.0, inside_9, direct_10, e_out, 1.0 - e_out, roughness, first_11, later_12);
+    lama_glossy_bounces(albedo, albedo, 1.0, inside_9, direct_10, e_out, 1.0 - e_out, roughness, first_11, later_12);
     return later_12 / max(first_11 + later_12, 1e-06);
 }
 
@@ -328,9 +336,9 @@ float lama_coat_eta(float top_ior, float outside_ior)
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
 // roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
 // topMix = 0 gives exactly the base. fresnel_o = F(cos_o, coat_eta).
-color lama_base_weight(float cos_o, float fresnel_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, float top_roughness)
+color lama_base_weight(float cos_o, float fresnel_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness)
 {
-    return mix(color(1.0), lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, top_roughness), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
+    return mix(color(1.0), lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
 }
 
 // Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
@@ -340,11 +348,19 @@ float lama_layer_roughness(float top_roughness, float base_roughness, float base
     return max(max(top_roughness, base_roughness), base_is_diffuse);
 }
 
-// Rough albedo of a layer for the inter-reflection estimate of a coat above it:
-// 1 - (1 - topMix E_top)(1 - E_base).
-color lama_layer_albedo(float top_mix, color top_albedo, color base_albedo)
+// Rough albedo a layer reports for the inter-reflections of a coat above it, seen from inside its top's
+// interface (the layer above applies that interface, surface_ior: albedo_under): the base's albedo under
+// the top (coat_albedo: albedo_under's, a conductor's made relative to the top) through the top's
+// absorption down and up, E tau_avg^2, tau_avg the cosine-weighted transmittance (diffuse_exchange at
+// eta = 1), blended toward the bare base's albedo by coverage. A top without an interface (a conductor
+// or diffuse top, which hides the base) gives 1 - (1 - topMix E_top)(1 - E_base).
+color lama_layer_albedo(float top_mix, float top_ior, color top_albedo, color base_albedo, color coat_albedo, color absorption_color, float absorption_radius, float thickness)
 {
-    return 1.0 - ((1.0 - (clamp(top_mix, 0.0, 1.0) * top_albedo)) * (1.0 - base_albedo));
+    float m = clamp(top_mix, 0.0, 1.0);
+    color e_out_13;
+    color r_in_14;
+    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_13, r_in_14);
+    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_13) * e_out_13, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
 }
 
 // A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0)).
@@ -420,31 +436,51 @@ color lama_conductor_albedo(color n, color k, color tint)
     return (clamp(tint, 0.0, 1.0) * (((n - 1.0) * (n - 1.0)) + (k * k))) / max(((n + 1.0) * (n + 1.0)) + (k * k), 1e-06);
 }
 
-// Cosine-weighted hemispherical average of a conductor's Fresnel, 2 int_0^1 F(mu) mu dmu, for a
-// complex IOR n + ik relative to the medium above (3-point Gauss-Legendre: within 1.2e-3 of the
-// integral for gold, copper, silver, aluminium and iron under IOR 1-3; a fourth point, 5e-4, would be
-// 75 more shader nodes for a second-order term).
-color lama_conductor_fresnel_average(color n, color k)
+// Cosine-weighted averages of a conductor's Fresnel (complex IOR n + ik relative to the medium above)
+// over the directions inside a cone, mu in [mu_c, 1], and beyond it, mu in [0, mu_c]: 3-point
+// Gauss-Legendre on each (the light a coat returns to its base: within the escape cone, returned by the
+// coat's Fresnel; beyond it, totally reflected).
+void lama_conductor_fresnel_averages(color n, color k, float mu_c, output color cone_out, output color beyond_out)
 {
-    color favg = color(0.0) + (0.06261203632181017 * lama_fresnel_conductor(0.1127016653792583, n, k));
-    color favg_2 = favg + (0.4444444444444444 * lama_fresnel_conductor(0.5, n, k));
-    color favg_3 = favg_2 + (0.4929435192337454 * lama_fresnel_conductor(0.8872983346207417, n, k));
-    return favg_3;
+    float m0 = ((1.0 - mu_c) * 0.1127016653792583) + mu_c;
+    color cone = color(0.0) + ((0.5555555555555556 * m0) * lama_fresnel_conductor(m0, n, k));
+    color beyond = color(0.0) + (0.06261203632181017 * lama_fresnel_conductor(mu_c * 0.1127016653792583, n, k));
+    float m1 = ((1.0 - mu_c) * 0.5) + mu_c;
+    color cone_2 = cone + ((0.8888888888888888 * m1) * lama_fresnel_conductor(m1, n, k));
+    color beyond_2 = beyond + (0.4444444444444444 * lama_fresnel_conductor(mu_c * 0.5, n, k));
+    float m2 = ((1.0 - mu_c) * 0.8872983346207417) + mu_c;
+    color cone_3 = cone_2 + ((0.5555555555555556 * m2) * lama_fresnel_conductor(m2, n, k));
+    color beyond_3 = beyond_2 + (0.4929435192337454 * lama_fresnel_conductor(mu_c * 0.8872983346207417, n, k));
+    cone_out = cone_3 / (1.0 + mu_c);
+    beyond_out = beyond_3;
 }
 
-// The albedo a coat of absolute IOR ``ior`` sees its base with in the inter-reflections
-// (coating_weight's E). For a conductor (conductor_n > 0: its complex IOR in vacuum) the average of
-// its Fresnel relative to the coat over the hemisphere, times its tint (recovered from the albedo in
-// air, tint F0): the light bouncing between base and coat meets the base at every angle, and a metal
-// under a dense coat reflects less at normal incidence but as much toward grazing (gold's blue under
-// IOR 3: F0 0.37 in air, 0.26 under the coat, 0.42 averaged under it). Measured against the random
-// walk (rough gold and copper under IOR 1.1-3 coats, docs/NOTES.md): mean |error| 0.0202 -> 0.0184.
-// Any other material's albedo is used as it is.
-color lama_albedo_under(color albedo, color conductor_n, color conductor_k, float ior)
+// The albedos a coat of absolute IOR ``ior`` (under air) sees its base with in the inter-reflections
+// (coating_weight's E): for the light the coat's Fresnel returns, and for the light it traps by total
+// internal reflection, which meets the base beyond the escape cone (mu < mu_c = sqrt(1 - 1 / ior^2)
+// inside).
+//   A conductor (conductor_n > 0: its complex IOR in vacuum): the average of its Fresnel relative to the
+//   coat over the hemisphere and over the directions beyond the cone, times its tint (recovered from
+//   the albedo in air, tint F0). A metal under a dense coat reflects less near the normal and more,
+//   and whiter, toward grazing (gold's blue under IOR 1.5: F0 0.28, 0.35 over the hemisphere, 0.41
+//   beyond the cone).
+//   A layer (surface_ior > 1: its top's IOR; its albedo is seen from inside that top, layer_albedo):
+//   its top's interface, relative IOR eta to the coat, over that albedo A as a diffuse exchange:
+//   F_avg + (1 - F_avg) e A / (1 - A (1 - e)), e = (1 - F_avg) / eta^2 the share of diffuse light
+//   inside that leaves (both returned and trapped).
+//   Any other material's albedo is used as it is.
+void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float surface_ior, float ior, output color returned_out, output color trapped_out)
 {
     color n_rel = conductor_n / max(ior, 0.0001);
     color k_rel = conductor_k / max(ior, 0.0001);
-    return (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * lama_conductor_fresnel_average(n_rel, k_rel) : albedo;
+    color cone_15;
+    color beyond_16;
+    lama_conductor_fresnel_averages(n_rel, k_rel, sqrt(max(1.0 - (1.0 / (max(ior, 1.0) * max(ior, 1.0))), 0.0)), cone_15, beyond_16);
+    float eta_s = lama_relative_ior(max(surface_ior, 1.0), max(ior, 1.0));
+    float f_avg = lama_fresnel_average(eta_s);
+    float leave = (1.0 - f_avg) / (eta_s * eta_s);
+    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * mix(cone_15, beyond_16, sqrt(max(1.0 - (1.0 / (max(ior, 1.0) * max(ior, 1.0))), 0.0)) * sqrt(max(1.0 - (1.0 / (max(ior, 1.0) * max(ior, 1.0))), 0.0))) : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
+    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * beyond_16 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
 }
 
 // Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2.

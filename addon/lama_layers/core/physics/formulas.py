@@ -199,17 +199,21 @@ def rough_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT
     e = o.let("e", o.max(eta, 1.0 + ETA_EPS))
     r = o.let("r", o.clamp(roughness, 0.0, 1.0))
     a = o.let("a", r * r)  # not alpha()'s floor: exactly 1 - F when smooth
-    c = o.clamp(cos_o, 0.0, 1.0)
-    sp = o.let("sp", o.sqrt(o.max(1.0 - c * c, 0.0)) / e)  # sin theta'
-    tp = o.let("tp", sp / o.sqrt(o.max(1.0 - sp * sp, 1e-8)))  # tan theta'
-    tc = o.let("tc", 1.0 / o.sqrt(o.max(e * e - 1.0, 1e-8)))  # tan theta_c
+    c = o.let("c", o.clamp(cos_o, 0.0, 1.0))
+    c2 = o.let("c2", c * c)
+    e2m1 = o.let("e2m1", o.max(e * e - 1.0, 1e-8))
+    q = o.let("q", e2m1 + c2)  # eta^2 cos^2 theta'
+    tp = o.let("tp", o.sqrt(o.max(1.0 - c2, 0.0) / q))  # tan theta'
+    tc = o.let("tc", 1.0 / o.sqrt(e2m1))  # tan theta_c
+    tctp = o.let("tctp", tc * tp)
     a2 = o.let("a2", a * a)
-    # tan(theta_c -+ theta') = (tc -+ tp) / (1 +- tc tp); beyond 90 degrees (1 - tc tp <= 0) g is 1
-    d_minus = 1.0 + tc * tp
-    n_minus = o.max(tc - tp, 0.0)
+    # tan(theta_c -+ theta') = (tc -+ tp) / (1 +- tc tp); beyond 90 degrees (1 - tc tp <= 0) g is 1.
+    # tc - tp = (tc^2 - tp^2) / (tc + tp) = cos_o^2 eta^2 / ((eta^2 - 1) q (tc + tp)): no cancellation at grazing
+    n_plus = o.let("n_plus", tc + tp)
+    d_minus = 1.0 + tctp
+    n_minus = c2 * (e * e) / (e2m1 * q * n_plus)
     g_minus = n_minus / o.sqrt(o.max(a2 * d_minus * d_minus + n_minus * n_minus, 1e-30))
-    d_plus = o.let("d_plus", 1.0 - tc * tp)
-    n_plus = tc + tp
+    d_plus = o.let("d_plus", 1.0 - tctp)
     g_plus = o.select(o.positive(d_plus), n_plus / o.sqrt(o.max(a2 * d_plus * d_plus + n_plus * n_plus, 1e-30)), 1.0)
     # of the facets the ray can meet at all (those within 90 degrees of it: g(cot theta') in place of g_minus)
     visible = 1.0 + 1.0 / o.sqrt(a2 * tp * tp + 1.0)
@@ -233,8 +237,8 @@ def cone_escape(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT, through: FLOAT) -
 
 
 @formula(outputs=("first", "later"))
-def glossy_bounces(o, albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, e_out: COLOR, r_in: COLOR,
-                   roughness: FLOAT) -> (COLOR, COLOR):
+def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, e_out: COLOR,
+                   r_in: COLOR, roughness: FLOAT) -> (COLOR, COLOR):
     """The light a glossy base (this albedo E and roughness) sends out through a coat, per unit it reflects
     first, split into what leaves at its first try and what leaves after further bounces on the base.
     Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape);
@@ -243,7 +247,8 @@ def glossy_bounces(o, albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, e
     the share 1 - P beyond the cone is totally reflected and goes on bouncing on the base until it scatters
     into the cone, which a rough base does sooner: escape K = e_out (1 + h) / 2 per bounce,
     h = alpha^2 / (alpha^2 + ESCAPE_TRAP), and
-        trapped = E K / (1 - E (r_in + e_out - K)).
+        trapped = E' K / (1 - E' (r_in + e_out - K)),
+    E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under).
     first = tau^2 T1, later = tau^2 (P - T1) again + tau (1 - P) trapped (tau: the absorption along the
     refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two,
     trapped_share takes later's part of them."""
@@ -255,13 +260,15 @@ def glossy_bounces(o, albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, e
     again = e_tau2 * T1 / o.max(1.0 - e_tau2 * (1.0 - T1), 1e-6)
     a = o.let("a", alpha(o, o.clamp(roughness, 0.0, 1.0)))
     K = o.let("K", e_out * (0.5 + 0.5 * a * a / (a * a + ESCAPE_TRAP)))
-    trapped = E * K / o.max(1.0 - E * (r_in + e_out - K), 1e-6)
+    Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
+    trapped = Et * K / o.max(1.0 - Et * (r_in + e_out - K), 1e-6)
     return tau2 * T1, tau2 * (P - T1) * again + tau * (1.0 - P) * trapped
 
 
 @formula
 def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
-                   thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR, top_roughness: FLOAT) -> COLOR:
+                   thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR, trapped_albedo: COLOR,
+                   top_roughness: FLOAT) -> COLOR:
     """Weight of the base under a coat beyond the view-side Fresnel that the top's layering
     already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
     base reflects first (its albedo E is the closure's own).
@@ -285,10 +292,11 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
     e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
     # glossy base
     P, T1 = cone_escape(o, cos_o, e, r_b, rough_escape(o, cos_o, F, e, top_roughness))
-    first, later = glossy_bounces(o, E, tau, P, T1, e_out, r_in, r_b)
+    Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
+    first, later = glossy_bounces(o, E, Et, tau, P, T1, e_out, r_in, r_b)
     w_lobe = o.let("w_lobe", first + later)
     # diffuse base
-    w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - E * r_in, 1e-6))
+    w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - Et * r_in, 1e-6))
     return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0))
 
 
@@ -305,7 +313,7 @@ def trapped_share(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOA
     e = o.let("e", o.max(eta, 1.0))
     P, T1 = cone_escape(o, cos_o, e, roughness, 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
     e_out = o.let("e_out", (1.0 - fresnel_average(o, e)) / (e * e))
-    first, later = glossy_bounces(o, albedo, 1.0, P, T1, e_out, 1.0 - e_out, roughness)
+    first, later = glossy_bounces(o, albedo, albedo, 1.0, P, T1, e_out, 1.0 - e_out, roughness)
     return later / o.max(first + later, 1e-6)
 
 
@@ -369,13 +377,14 @@ def coat_eta(o, top_ior: FLOAT, outside_ior: FLOAT) -> FLOAT:
 @formula
 def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, coating: FLOAT, top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT,
                 absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT, base_roughness: FLOAT,
-                base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR, top_roughness: FLOAT) -> COLOR:
+                base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR, trapped_albedo: COLOR,
+                top_roughness: FLOAT) -> COLOR:
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
     roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
     topMix = 0 gives exactly the base. fresnel_o = F(cos_o, coat_eta)."""
     r_b = o.max(o.max(base_roughness, base_floor), base_is_diffuse)
     w = coating_weight(o, cos_o, fresnel_o, coat_eta(o, top_ior, outside_ior), absorption_color, absorption_radius,
-                       thickness, r_b, base_albedo, top_roughness)
+                       thickness, r_b, base_albedo, trapped_albedo, top_roughness)
     m = o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0)
     return o.mix(o.color(1.0), w, m)
 
@@ -388,10 +397,20 @@ def layer_roughness(o, top_roughness: FLOAT, base_roughness: FLOAT, base_is_diff
 
 
 @formula
-def layer_albedo(o, top_mix: FLOAT, top_albedo: COLOR, base_albedo: COLOR) -> COLOR:
-    """Rough albedo of a layer for the inter-reflection estimate of a coat above it:
-    1 - (1 - topMix E_top)(1 - E_base)."""
-    return 1.0 - (1.0 - o.clamp(top_mix, 0.0, 1.0) * top_albedo) * (1.0 - base_albedo)
+def layer_albedo(o, top_mix: FLOAT, top_ior: FLOAT, top_albedo: COLOR, base_albedo: COLOR, coat_albedo: COLOR,
+                 absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT) -> COLOR:
+    """Rough albedo a layer reports for the inter-reflections of a coat above it, seen from inside its top's
+    interface (the layer above applies that interface, surface_ior: albedo_under): the base's albedo under
+    the top (coat_albedo: albedo_under's, a conductor's made relative to the top) through the top's
+    absorption down and up, E tau_avg^2, tau_avg the cosine-weighted transmittance (diffuse_exchange at
+    eta = 1), blended toward the bare base's albedo by coverage. A top without an interface (a conductor
+    or diffuse top, which hides the base) gives 1 - (1 - topMix E_top)(1 - E_base)."""
+    m = o.let("m", o.clamp(top_mix, 0.0, 1.0))
+    x = o.max(thickness, 0.0) / o.max(absorption_radius, 1e-6)
+    tau_avg, _r = diffuse_exchange(o, 1.0, absorption_color, x)
+    through = o.mix(base_albedo, coat_albedo * tau_avg * tau_avg, m)
+    hides = 1.0 - (1.0 - m * top_albedo) * (1.0 - base_albedo)
+    return o.select(o.gt(o.abs(top_ior - 1.0), ETA_EPS), through, hides)
 
 
 # -- a base seen through a coat (Rough and Smooth Coating) -----------------------------------------
@@ -495,34 +514,54 @@ _GL3_X = (-0.7745966692414834, 0.0, 0.7745966692414834)
 _GL3_W = (0.5555555555555556, 0.8888888888888888, 0.5555555555555556)
 
 
-@formula
-def conductor_fresnel_average(o, n: COLOR, k: COLOR) -> COLOR:
-    """Cosine-weighted hemispherical average of a conductor's Fresnel, 2 int_0^1 F(mu) mu dmu, for a
-    complex IOR n + ik relative to the medium above (3-point Gauss-Legendre: within 1.2e-3 of the
-    integral for gold, copper, silver, aluminium and iron under IOR 1-3; a fourth point, 5e-4, would be
-    75 more shader nodes for a second-order term)."""
-    total = o.color(0.0)
+@formula(outputs=("cone", "beyond"))
+def conductor_fresnel_averages(o, n: COLOR, k: COLOR, mu_c: FLOAT) -> (COLOR, COLOR):
+    """Cosine-weighted averages of a conductor's Fresnel (complex IOR n + ik relative to the medium above)
+    over the directions inside a cone, mu in [mu_c, 1], and beyond it, mu in [0, mu_c]: 3-point
+    Gauss-Legendre on each (the light a coat returns to its base: within the escape cone, returned by the
+    coat's Fresnel; beyond it, totally reflected)."""
+    cone = beyond = o.color(0.0)
     for i in range(3):
-        m = 0.5 * (_GL3_X[i] + 1.0)
-        total = o.let("favg", total + (_GL3_W[i] * m) * fresnel_conductor(o, m, n, k))
-    return total
+        s = 0.5 * (_GL3_X[i] + 1.0)
+        # on [mu_c, 1]: sum w m F(m) / (1 + mu_c), m = mu_c + (1 - mu_c) s; on [0, mu_c]: sum w s F(mu_c s)
+        m = o.let(f"m{i}", o.fma(1.0 - mu_c, s, mu_c))
+        cone = o.let("cone", cone + _GL3_W[i] * m * fresnel_conductor(o, m, n, k))
+        beyond = o.let("beyond", beyond + (_GL3_W[i] * s) * fresnel_conductor(o, mu_c * s, n, k))
+    return cone / (1.0 + mu_c), beyond
 
 
-@formula
-def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, ior: FLOAT) -> COLOR:
-    """The albedo a coat of absolute IOR ``ior`` sees its base with in the inter-reflections
-    (coating_weight's E). For a conductor (conductor_n > 0: its complex IOR in vacuum) the average of
-    its Fresnel relative to the coat over the hemisphere, times its tint (recovered from the albedo in
-    air, tint F0): the light bouncing between base and coat meets the base at every angle, and a metal
-    under a dense coat reflects less at normal incidence but as much toward grazing (gold's blue under
-    IOR 3: F0 0.37 in air, 0.26 under the coat, 0.42 averaged under it). Measured against the random
-    walk (rough gold and copper under IOR 1.1-3 coats, docs/NOTES.md): mean |error| 0.0202 -> 0.0184.
-    Any other material's albedo is used as it is."""
+@formula(outputs=("returned", "trapped"))
+def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, surface_ior: FLOAT,
+                 ior: FLOAT) -> (COLOR, COLOR):
+    """The albedos a coat of absolute IOR ``ior`` (under air) sees its base with in the inter-reflections
+    (coating_weight's E): for the light the coat's Fresnel returns, and for the light it traps by total
+    internal reflection, which meets the base beyond the escape cone (mu < mu_c = sqrt(1 - 1 / ior^2)
+    inside).
+      A conductor (conductor_n > 0: its complex IOR in vacuum): the average of its Fresnel relative to the
+      coat over the hemisphere and over the directions beyond the cone, times its tint (recovered from
+      the albedo in air, tint F0). A metal under a dense coat reflects less near the normal and more,
+      and whiter, toward grazing (gold's blue under IOR 1.5: F0 0.28, 0.35 over the hemisphere, 0.41
+      beyond the cone).
+      A layer (surface_ior > 1: its top's IOR; its albedo is seen from inside that top, layer_albedo):
+      its top's interface, relative IOR eta to the coat, over that albedo A as a diffuse exchange:
+      F_avg + (1 - F_avg) e A / (1 - A (1 - e)), e = (1 - F_avg) / eta^2 the share of diffuse light
+      inside that leaves (both returned and trapped).
+      Any other material's albedo is used as it is."""
     n_rel = o.let("n_rel", conductor_n / o.max(ior, 1e-4))
     k_rel = o.let("k_rel", conductor_k / o.max(ior, 1e-4))
     tint = o.clamp(albedo / o.max(conductor_albedo(o, conductor_n, conductor_k, o.color(1.0)), 1e-6), 0.0, 1.0)
-    under = tint * conductor_fresnel_average(o, n_rel, k_rel)
-    return o.select(o.gt(o.max_channel(conductor_n), 0.0), under, albedo)
+    e = o.max(ior, 1.0)
+    mu_c = o.sqrt(o.max(1.0 - 1.0 / (e * e), 0.0))
+    cone, beyond = conductor_fresnel_averages(o, n_rel, k_rel, mu_c)
+    hemisphere = o.mix(cone, beyond, mu_c * mu_c)
+    eta = o.let("eta_s", relative_ior(o, o.max(surface_ior, 1.0), e))
+    f_avg = o.let("f_avg", fresnel_average(o, eta))
+    leave = o.let("leave", (1.0 - f_avg) / (eta * eta))
+    a = o.clamp(albedo, 0.0, 1.0)
+    layer = f_avg + (1.0 - f_avg) * leave * a / o.max(1.0 - a * (1.0 - leave), 1e-6)
+    plain = o.select(o.gt(surface_ior, 1.0 + ETA_EPS), layer, albedo)
+    conductor = o.gt(o.max_channel(conductor_n), 0.0)
+    return o.select(conductor, tint * hemisphere, plain), o.select(conductor, tint * beyond, plain)
 
 
 @formula

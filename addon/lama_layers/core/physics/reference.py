@@ -36,8 +36,9 @@ def base_situation(mode, *, outside_ior=1.0, roughness_floor=0.0, view_eta=1.0, 
 
 def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorption_color=(1, 1, 1),
                 absorption_radius=1.0, top_thickness=0.0, base_roughness=0.0, base_is_diffuse=False,
-                base_albedo=(0, 0, 0), top_roughness=0.0, roughness_floor=0.0):
-    """The colour a layer in ``mode`` puts on its base, per view cosine; shape (..., 3)."""
+                base_albedo=(0, 0, 0), trapped_albedo=None, top_roughness=0.0, roughness_floor=0.0):
+    """The colour a layer in ``mode`` puts on its base, per view cosine; shape (..., 3). ``trapped_albedo``
+    (albedo_under's second output) is ``base_albedo`` unless given."""
     c, _r = mode_flags(mode, base_is_diffuse)
     _ior, floor, _eta, _coat = base_situation(mode, outside_ior=outside_ior, roughness_floor=roughness_floor,
                                               top_ior=top_ior, top_roughness=top_roughness, top_mix=top_mix,
@@ -48,4 +49,5 @@ def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorptio
     return evaluate(F.base_weight, cos_o=cos_o, fresnel_o=fresnel_o, coating=c, top_mix=top_mix, top_ior=top_ior,
                     outside_ior=outside_ior, absorption_color=absorption_color, absorption_radius=absorption_radius,
                     thickness=top_thickness, base_roughness=base_roughness, base_floor=floor,
-                    base_is_diffuse=float(base_is_diffuse), base_albedo=base_albedo, top_roughness=top_roughness)
+                    base_is_diffuse=float(base_is_diffuse), base_albedo=base_albedo,
+                    trapped_albedo=base_albedo if trapped_albedo is None else trapped_albedo, top_roughness=top_roughness)
