@@ -136,3 +136,27 @@ def test_glass_under_a_denser_coat_is_not_totally_reflecting():
     assert eta(2.2) == pytest.approx(2.2 / 1.5)
     assert eta(1.0) == pytest.approx(1.5 / 2.2)
     assert float(evaluate(F.glass_eta, ior=1.5, outside_ior=1.0, view_eta=1.0)) == pytest.approx(1.5)
+
+
+def test_a_layers_albedo_seen_from_inside_its_top():
+    """What a layer reports to a coat above (layer_albedo): topMix 0 gives its base's albedo exactly; a clear
+    top gives the base's albedo under it; absorption darkens it by the cosine-averaged transmittance down and
+    up (black and thick: nothing); a top without an interface keeps 1 - (1 - topMix E_top)(1 - E_base);
+    and it never leaves [0, 1]."""
+    base, under, top = np.array([0.6, 0.3, 0.05]), np.array([0.5, 0.25, 0.04]), np.array([0.08, 0.08, 0.08])
+
+    def layer(mix=1.0, ior=1.8, color=(1, 1, 1), thickness=0.0, top_albedo=top):
+        return evaluate(F.layer_albedo, top_mix=mix, top_ior=ior, top_albedo=top_albedo, base_albedo=base,
+                        coat_albedo=under, absorption_color=color, absorption_radius=1.0, thickness=thickness)
+
+    np.testing.assert_array_equal(layer(mix=0.0, color=(0, 0, 0), thickness=3.0), base)
+    np.testing.assert_allclose(layer(), under, rtol=1e-12)
+    np.testing.assert_allclose(layer(color=(0, 0, 0), thickness=1e3), 0.0, atol=1e-12)
+    mu = (np.arange(4000) + 0.5) / 4000
+    tau_avg = np.sum(2 * mu * 0.9 ** (0.5 / mu)) / mu.size
+    np.testing.assert_allclose(layer(color=(0.9, 0.9, 0.9), thickness=0.5), under * tau_avg**2, rtol=2e-3)
+    np.testing.assert_allclose(layer(ior=1.0), 1.0 - (1.0 - top) * (1.0 - base), rtol=1e-12)
+    for mix in (0.0, 0.3, 1.0):
+        for color, thickness in (((0, 0, 0), 0.0), ((1, 1, 1), 10.0), ((0.2, 0.5, 0.9), 1e6)):
+            a = layer(mix=mix, color=color, thickness=thickness, top_albedo=np.ones(3))
+            assert np.isfinite(a).all() and (a >= 0).all() and (a <= 1).all(), (mix, color, thickness, a)

@@ -99,6 +99,13 @@ DOMAINS = {
     "e_out": lambda n: _colors(n, 0.0, 0.5),
     "r_in": lambda n: _colors(n, 0.0, 0.5),
     "seen_alpha": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),
+    "alpha": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),
+    "alpha_true": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),
+    "alpha_drawn": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),
+    # a lobe's Fresnel or colour
+    "fresnel": lambda n: _colors(n),
+    "fresnel_true": lambda n: _colors(n),
+    "fresnel_drawn": lambda n: _colors(n),
     "tint": lambda n: _colors(n),
     "coat_tint": lambda n: _colors(n),
     "reflection_tint": lambda n: _colors(n, extremes=((1, 1, 1), (0, 0, 0), (0.2, 0.5, 1.0))),

@@ -30,7 +30,8 @@ Bump VERSION whenever a field is added, removed, renamed or retyped.
 
 from dataclasses import dataclass
 
-VERSION = 5  # 5: surface_ior; 4: conductor_n, conductor_k; 3: depth-indexed builds, coat_tint and coated, plain node groups
+# 5: surface_ior; 4: conductor_n, conductor_k; 3: depth-indexed builds, coat_tint and coated, plain node groups
+VERSION = 5
 DEPTH = 8
 
 

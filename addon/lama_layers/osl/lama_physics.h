@@ -286,6 +286,34 @@ color lama_trapped_share(float cos_o, float fresnel_o, float eta, float roughnes
     return later_12 / max(first_11 + later_12, 1e-06);
 }
 
+// Cosine-weighted average of a white GGX lobe's single-scattering albedo (GGX_EAVG_FIT): 1 when smooth,
+// 0.41 at alpha 1.
+float lama_ggx_average_albedo(float alpha)
+{
+    return 1.0 - (((3.1301 * clamp(alpha, 0.0, 1.0)) * clamp(alpha, 0.0, 1.0)) / ((1.0 + (2.1291 * clamp(alpha, 0.0, 1.0))) + ((2.1522 * clamp(alpha, 0.0, 1.0)) * clamp(alpha, 0.0, 1.0))));
+}
+
+// The albedo of Cycles' multi-GGX lobe over its Fresnel or colour f (fresnel): the energy a single scattering
+// loses, 1 - E, bounces between the facets with f once more (Kulla & Conty 2017's F_ms, as Cycles'
+// microfacet_ggx_preserve_energy has it), M = E + (1 - E) F_ms, F_ms = f E / (1 - f (1 - E)), with the
+// lobe's average E = E_avg(alpha) for its albedo at the view. 1 for a white or a smooth lobe; a metal's
+// darker channels lose more (copper under an IOR 1.5 coat, alpha 0.48: 18 % in blue, 4 % in red).
+color lama_multiscatter_fresnel(color fresnel, float alpha)
+{
+    float E = lama_ggx_average_albedo(alpha);
+    return E + ((1.0 - E) * ((clamp(fresnel, 0.0, 1.0) * E) / max(1.0 - (clamp(fresnel, 0.0, 1.0) * (1.0 - E)), 1e-06)));
+}
+
+// The factor that gives a multi-GGX lobe drawn at alpha_drawn with Fresnel or colour fresnel_drawn the
+// energy of the surface it stands for (fresnel_true, alpha_true): M(true) / M(drawn)
+// (multiscatter_fresnel). A base seen through a coat is drawn at eta alpha, its trapped light wider still:
+// the lobe's shape stands for the refraction and the further bounces, whose loss the coating weight already
+// counts, not for a rougher metal; exactly 1 when drawn as it is.
+color lama_lobe_energy(color fresnel_true, float alpha_true, color fresnel_drawn, float alpha_drawn)
+{
+    return lama_multiscatter_fresnel(fresnel_true, alpha_true) / max(lama_multiscatter_fresnel(fresnel_drawn, alpha_drawn), 1e-06);
+}
+
 // GGX alpha of the lobe the trapped light leaves in, from the first lobe's (seen_alpha): twice as
 // wide -- it bounces about four times, and the slope variances add -- saturating toward 1,
 // 2a / (1 + (2a)^3)^(1/3). Fitted to the random walk's later-bounce lobe (lab/lama_lab/trapped.py:

@@ -317,6 +317,44 @@ def trapped_share(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOA
     return later / o.max(first + later, 1e-6)
 
 
+# The white GGX lobe's average single-scattering albedo, E_avg = 1 - c0 a^2 / (1 + c1 a + c2 a^2): the fit
+# (lab/lama_lab/ggx_albedo.py) to its integral, within 0.003 for alpha 0.1-1 (tests/test_ggx_albedo.py).
+GGX_EAVG_FIT = (3.1301, 2.1291, 2.1522)
+
+
+@formula
+def ggx_average_albedo(o, alpha: FLOAT) -> FLOAT:
+    """Cosine-weighted average of a white GGX lobe's single-scattering albedo (GGX_EAVG_FIT): 1 when smooth,
+    0.41 at alpha 1."""
+    c0, c1, c2 = GGX_EAVG_FIT
+    a = o.clamp(alpha, 0.0, 1.0)
+    return 1.0 - c0 * a * a / (1.0 + c1 * a + c2 * a * a)
+
+
+@formula
+def multiscatter_fresnel(o, fresnel: COLOR, alpha: FLOAT) -> COLOR:
+    """The albedo of Cycles' multi-GGX lobe over its Fresnel or colour f (fresnel): the energy a single scattering
+    loses, 1 - E, bounces between the facets with f once more (Kulla & Conty 2017's F_ms, as Cycles'
+    microfacet_ggx_preserve_energy has it), M = E + (1 - E) F_ms, F_ms = f E / (1 - f (1 - E)), with the
+    lobe's average E = E_avg(alpha) for its albedo at the view. 1 for a white or a smooth lobe; a metal's
+    darker channels lose more (copper under an IOR 1.5 coat, alpha 0.48: 18 % in blue, 4 % in red)."""
+    E = o.let("E", ggx_average_albedo(o, alpha))
+    fc = o.clamp(fresnel, 0.0, 1.0)
+    f_ms = fc * E / o.max(1.0 - fc * (1.0 - E), 1e-6)
+    return E + (1.0 - E) * f_ms
+
+
+@formula
+def lobe_energy(o, fresnel_true: COLOR, alpha_true: FLOAT, fresnel_drawn: COLOR, alpha_drawn: FLOAT) -> COLOR:
+    """The factor that gives a multi-GGX lobe drawn at alpha_drawn with Fresnel or colour fresnel_drawn the
+    energy of the surface it stands for (fresnel_true, alpha_true): M(true) / M(drawn)
+    (multiscatter_fresnel). A base seen through a coat is drawn at eta alpha, its trapped light wider still:
+    the lobe's shape stands for the refraction and the further bounces, whose loss the coating weight already
+    counts, not for a rougher metal; exactly 1 when drawn as it is."""
+    drawn = multiscatter_fresnel(o, fresnel_drawn, alpha_drawn)
+    return multiscatter_fresnel(o, fresnel_true, alpha_true) / o.max(drawn, 1e-6)
+
+
 @formula
 def trapped_alpha(o, seen_alpha: FLOAT) -> FLOAT:
     """GGX alpha of the lobe the trapped light leaves in, from the first lobe's (seen_alpha): twice as

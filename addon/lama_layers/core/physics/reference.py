@@ -50,4 +50,5 @@ def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorptio
                     outside_ior=outside_ior, absorption_color=absorption_color, absorption_radius=absorption_radius,
                     thickness=top_thickness, base_roughness=base_roughness, base_floor=floor,
                     base_is_diffuse=float(base_is_diffuse), base_albedo=base_albedo,
-                    trapped_albedo=base_albedo if trapped_albedo is None else trapped_albedo, top_roughness=top_roughness)
+                    trapped_albedo=base_albedo if trapped_albedo is None else trapped_albedo,
+                    top_roughness=top_roughness)
