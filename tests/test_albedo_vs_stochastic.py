@@ -12,21 +12,27 @@ cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Ble
 |error| over slabs x 6 views x RGB):
 
     backend mode            all              views 0-75       coats of roughness 0
-    osl     ROUGH_COATING   0.0188 / 0.1289  0.0163 / 0.1079  0.0015 / 0.0087
-    osl     SMOOTH_COATING  0.0215 / 0.1662  0.0196 / 0.1662  0.0015 / 0.0087
-    native  ROUGH_COATING   0.0198 / 0.1357  0.0171 / 0.0782  0.0020 / 0.0097
-    native  SMOOTH_COATING  0.0237 / 0.1629  0.0218 / 0.1629  0.0020 / 0.0097
+    osl     ROUGH_COATING   0.0194 / 0.1290  0.0170 / 0.1109  0.0015 / 0.0087
+    osl     SMOOTH_COATING  0.0222 / 0.1677  0.0204 / 0.1677  0.0015 / 0.0087
+    native  ROUGH_COATING   0.0209 / 0.1357  0.0181 / 0.0931  0.0020 / 0.0097
+    native  SMOOTH_COATING  0.0258 / 0.1680  0.0242 / 0.1680  0.0020 / 0.0097
 
-(at 06e1c67, the rough coat's escape; at 446af72-era physics they were OSL Rough 0.0222 / 0.1557, Smooth
-0.0290 / 0.2800, native Rough 0.0238 / 0.1668, Smooth 0.0339 / 0.2746.)
+(at 4d84ca7, the lobe energy: a metal's lobes drawn wider than the metal no longer darken as a rougher one.
+That raised this subset's levels, which is mostly rough gold, while the full grid's Rough Coating improved
+(OSL 0.0140 -> 0.0134, native 0.0183 -> 0.0152): the darkening had offset the escape model's excess on rough
+gold at 35-75 deg (docs/NOTES.md). At 06e1c67, the rough coat's escape: OSL Rough 0.0188 / 0.1289, Smooth
+0.0215 / 0.1662, native Rough 0.0198 / 0.1357 (0.0171 / 0.0782 at 0-75), Smooth 0.0237 / 0.1629; at
+446af72-era physics OSL Rough 0.0222 / 0.1557, Smooth 0.0290 / 0.2800, native Rough 0.0238 / 0.1668, Smooth
+0.0339 / 0.2746.)
 
 Before two fixes this check found (add-on at 446af72): OSL 0.0276 / 0.2495 (a glass base under a denser
 coat was totally reflecting at the outside angle: +0.43; now ``glass_eta``) and native 0.0632 / 0.4744
 (the native top reflected the smooth Fresnel whatever its roughness: +0.47 at 85 deg; now ``top_albedo``).
 The full grid (150 slabs, 32 spp) after them: OSL Rough Coating 0.0153 / 0.1696, Smooth 0.0282 / 0.3753;
 native Rough 0.0179 / 0.1757, Smooth 0.0372 / 0.3722; with the rough coat's escape (rough_escape): OSL
-Rough 0.0140 / 0.1614, Smooth 0.0200 / 0.2130, native Rough 0.0183 / 0.1689, Smooth 0.0250 / 0.2215
-(docs/albedo_check.md). What is left: metals under rough, tinted, low-IOR coats at 65-85 deg, the escape
+Rough 0.0140 / 0.1614, Smooth 0.0200 / 0.2130, native Rough 0.0183 / 0.1689, Smooth 0.0250 / 0.2215; with
+the lobe energy: OSL Rough 0.0134 / 0.1616, Smooth 0.0204 / 0.2130, native Rough 0.0152 / 0.1699, Smooth
+0.0260 / 0.2215 (docs/albedo_check.md). What is left: metals under rough, tinted, low-IOR coats at 65-85 deg, the escape
 fit's view dependence under dense coats, and Smooth Coating under rough coats (it does not roughen the
 base, by definition). Bare bases with an exact
 answer (Lambert, smooth gold, smooth glass) agree with the reference to 1e-3 at every view, 85 included:
@@ -66,16 +72,16 @@ SUBSET = (
 # whichever is larger (renders are deterministic for a seed; the margin is for other Blender builds).
 # Lower the numbers when the physics improves.
 MEASURED = {
-    ("osl", "ROUGH_COATING"): (0.0188, 0.1289),
-    ("osl", "SMOOTH_COATING"): (0.0215, 0.1662),
-    ("native", "ROUGH_COATING"): (0.0198, 0.1357),
-    ("native", "SMOOTH_COATING"): (0.0237, 0.1629),
+    ("osl", "ROUGH_COATING"): (0.0194, 0.1290),
+    ("osl", "SMOOTH_COATING"): (0.0222, 0.1677),
+    ("native", "ROUGH_COATING"): (0.0209, 0.1357),
+    ("native", "SMOOTH_COATING"): (0.0258, 0.1680),
 }
 MEASURED_0_75 = {
-    ("osl", "ROUGH_COATING"): (0.0163, 0.1079),
-    ("osl", "SMOOTH_COATING"): (0.0196, 0.1662),
-    ("native", "ROUGH_COATING"): (0.0171, 0.0782),
-    ("native", "SMOOTH_COATING"): (0.0218, 0.1629),
+    ("osl", "ROUGH_COATING"): (0.0170, 0.1109),
+    ("osl", "SMOOTH_COATING"): (0.0204, 0.1677),
+    ("native", "ROUGH_COATING"): (0.0181, 0.0931),
+    ("native", "SMOOTH_COATING"): (0.0242, 0.1680),
 }
 # Coats of roughness 0 (both modes are the same there): within the targets on this subset (not on
 # the full grid: max 0.084, rough copper and gold under smooth coats at 65-85 deg).
