@@ -238,7 +238,8 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 //                near the mirror direction; a rough coat lets out less of it, rough_escape). A mirror
 //                (x = 1) under a smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F).
 //   diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
-//                inside: tau e_out / (1 - E r_in).
+//                inside: tau e_out / (1 - E' r_in), E' = trapped_albedo (most of r_in is total
+//                internal reflection, which meets the base beyond the escape cone).
 // tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
 // diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
 // the native implementation, one node where the formula takes twenty).
