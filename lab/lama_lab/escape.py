@@ -117,14 +117,10 @@ def fit_weights():
     return 1.0 - _fresnel(c, e)
 
 
-def fit(t, start=None, iterations=500):
-    """Least squares (Levenberg-Marquardt) of the escape model's constants to the table t."""
-    th = np.array(start if start is not None else F.ESCAPE_FIT, float)
-    wgt = fit_weights()
-
-    def res(x):
-        return (wgt * (fitted_escape(x) - t)).ravel()
-
+def least_squares(res, start, iterations):
+    """Levenberg-Marquardt on the residual function res(theta) -> (N,), from start, with a forward-difference
+    Jacobian; the lab's fits all use it."""
+    th = np.array(start, float)
     lam = 1e-2
     for _ in range(iterations):
         r0 = res(th)
@@ -136,6 +132,16 @@ def fit(t, start=None, iterations=500):
         else:
             lam *= 4.0
     return th
+
+
+def fit(t, start=None, iterations=500):
+    """Least squares (Levenberg-Marquardt) of the escape model's constants to the table t."""
+    wgt = fit_weights()
+
+    def res(x):
+        return (wgt * (fitted_escape(x) - t)).ravel()
+
+    return least_squares(res, start if start is not None else F.ESCAPE_FIT, iterations)
 
 
 def random_walk(cos_o, eta, roughness, n, k, paths=20000, seed=0, bounces=80):

@@ -18,8 +18,11 @@ table (clear and tinted, IOR 1.1-3), the views 0-85 degrees. ``tests/test_escape
     PYTHONPATH=addon:lab python -m lama_lab.escape_chain    (the shipped constants' errors and a calibration)
 """
 
+import contextlib
+
 import numpy as np
 
+from lama_layers.core import presets
 from lama_layers.core.physics import formulas as F
 from lama_layers.core.physics import reference as R
 from lama_layers.core.physics.ops import evaluate
@@ -27,8 +30,7 @@ from lama_layers.core.physics.ops import evaluate
 from . import escape
 from . import stochastic as S
 
-GOLD = ((0.18299, 0.42108, 1.3734), (3.4242, 2.3459, 1.7704))
-COPPER = ((0.27105, 0.67693, 1.31640), (3.60920, 2.62480, 2.29210))
+GOLD, COPPER = presets.conductor("gold"), presets.conductor("copper")
 # the weight walk's cases: metals of roughness 0.1-0.7 under smooth coats of IOR 1.5-3, views 0-70 degrees
 WEIGHT_CASES = tuple((c, eta, r, n, k) for n, k in (GOLD, COPPER) for eta in (1.5, 2.2, 3.0)
                      for r in (0.1, 0.3, 0.5, 0.7) for c in (1.0, 0.707, 0.342))
@@ -59,15 +61,22 @@ def albedo(slab, cos_o):
     return top + (1.0 - top) * fb * own * w
 
 
-def errors(table, theta=None):
-    """Rough Coating minus the walk, (slabs, views, RGB), with ESCAPE_FIT = theta (the shipped one by default)."""
+@contextlib.contextmanager
+def _escape_fit(theta):
+    """The formulas evaluated with ESCAPE_FIT = theta (None: the shipped constants) inside the block."""
     shipped = F.ESCAPE_FIT
     try:
         if theta is not None:
             F.ESCAPE_FIT = tuple(float(x) for x in theta)
-        return np.array([albedo(table.slabs[i], table.cos_o) - table.mean[i] for i in slabs(table)])
+        yield
     finally:
         F.ESCAPE_FIT = shipped
+
+
+def errors(table, theta=None):
+    """Rough Coating minus the walk, (slabs, views, RGB), with ESCAPE_FIT = theta (the shipped one by default)."""
+    with _escape_fit(theta):
+        return np.array([albedo(table.slabs[i], table.cos_o) - table.mean[i] for i in slabs(table)])
 
 
 def weight_walk(paths=4000):
@@ -81,11 +90,8 @@ def weight_walk(paths=4000):
 
 def weight_errors(walk, theta=None):
     """The coating weight minus the weight walk, as light: (w - truth) E (1 - F), (cases, RGB)."""
-    shipped = F.ESCAPE_FIT
-    try:
-        if theta is not None:
-            F.ESCAPE_FIT = tuple(float(x) for x in theta)
-        out = []
+    out = []
+    with _escape_fit(theta):
         for c, eta, r, albedo, truth in walk:
             fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(c), eta=np.float64(eta))
             w = evaluate(F.coating_weight, cos_o=np.float64(c), fresnel_o=fo, eta=np.float64(eta),
@@ -93,9 +99,7 @@ def weight_errors(walk, theta=None):
                          base_roughness=np.float64(r), base_albedo=albedo, trapped_albedo=albedo,
                          top_roughness=np.float64(0.0))
             out.append((np.asarray(w) - truth) * albedo * (1.0 - float(fo)))
-        return np.array(out)
-    finally:
-        F.ESCAPE_FIT = shipped
+    return np.array(out)
 
 
 def residuals(table, walk, theta=None):
@@ -104,22 +108,8 @@ def residuals(table, walk, theta=None):
 
 def fit(table, walk, start=None, iterations=40):
     """Least squares (Levenberg-Marquardt) of ESCAPE_FIT to both walks (the shipped constants to start)."""
-    th = np.array(start if start is not None else F.ESCAPE_FIT, float)
-
-    def res(x):
-        return residuals(table, walk, x)
-
-    lam = 1e-2
-    for _ in range(iterations):
-        r0 = res(th)
-        jac = np.stack([(res(th + d) - r0) / 1e-6 for d in np.eye(th.size) * 1e-6], 1)
-        a, g = jac.T @ jac, jac.T @ r0
-        step = np.linalg.solve(a + lam * np.diag(np.diag(a)) + 1e-12 * np.eye(th.size), -g)
-        if np.sum(res(th + step) ** 2) < np.sum(r0 ** 2):
-            th, lam = th + step, lam * 0.5
-        else:
-            lam *= 4.0
-    return th
+    return escape.least_squares(lambda x: residuals(table, walk, x),
+                                start if start is not None else F.ESCAPE_FIT, iterations)
 
 
 def rms(table, walk, theta=None):

@@ -16,14 +16,10 @@ import numpy as np
 
 from lama_layers.core.physics import formulas as F
 
-from .escape import _strata, sample_visible_normal
+from .escape import _strata, least_squares, sample_visible_normal
+from .stochastic import _lambda
 
 ALPHAS = tuple(np.round(np.linspace(0.1, 1.0, 19), 3))
-
-
-def _lambda(c, alpha):
-    t2 = np.maximum(1.0 - c * c, 0.0) / np.maximum(c * c, 1e-12)
-    return 0.5 * (np.sqrt(1.0 + alpha * alpha * t2) - 1.0)
 
 
 def single_scatter_albedo(cos_o, alpha, n=160):
@@ -57,22 +53,10 @@ def fitted(theta, alphas):
 
 def fit(values, alphas=ALPHAS, start=None, iterations=300):
     """Least squares (Levenberg-Marquardt) of the three constants to a table of E_avg."""
-    th = np.array(start if start is not None else F.GGX_EAVG_FIT, float)
-
     def res(x):
         return fitted(x, alphas) - values
 
-    lam = 1e-2
-    for _ in range(iterations):
-        r0 = res(th)
-        jac = np.stack([(res(th + d) - r0) / 1e-6 for d in np.eye(th.size) * 1e-6], 1)
-        a, g = jac.T @ jac, jac.T @ r0
-        step = np.linalg.solve(a + lam * np.diag(np.diag(a)) + 1e-12 * np.eye(th.size), -g)
-        if np.sum(res(th + step) ** 2) < np.sum(r0 ** 2):
-            th, lam = th + step, lam * 0.5
-        else:
-            lam *= 4.0
-    return th
+    return least_squares(res, start if start is not None else F.GGX_EAVG_FIT, iterations)
 
 
 if __name__ == "__main__":
