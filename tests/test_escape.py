@@ -10,29 +10,37 @@ from lama_layers.core.physics.ops import evaluate
 
 pytestmark = pytest.mark.unit
 
-GOLD = ((0.18299, 0.42108, 1.3734), (3.4242, 2.3459, 1.7704))
-COPPER = ((0.27105, 0.67693, 1.31640), (3.60920, 2.62480, 2.29210))
-
-
 def test_01_shipped_escape_fit_is_current():
     """The constants in formulas.ESCAPE_FIT are the fit to today's integration: refitting them does
-    not do noticeably better (a changed integrator or table shows up here)."""
+    not do noticeably better (a changed integrator or table shows up here). Measured: T within 0.017 on
+    average, P within 0.015 (the previous 4-constant form of x alone: 0.036 and 0.043, 0.35 at most)."""
     t, p = escape.table()
     assert np.all((t >= 0) & (t <= p + 1e-9) & (p <= 1 + 1e-9)), "T is a part of P, P a share"
-    shipped = escape.fit_error(t)
-    refit = escape.fit_error(t, escape.fit(t, iterations=150))
+    shipped = escape.fit_error(t, p)
+    refit = escape.fit_error(t, p, escape.fit(t, p, iterations=40))
     assert shipped[0] <= 1.05 * refit[0] + 1e-4, f"rerun python -m lama_lab.escape: shipped {shipped}, refit {refit}"
-    assert shipped[1] <= 0.04 and shipped[2] <= 0.22, shipped
+    assert shipped[1] <= 0.02 and shipped[2] <= 0.13 and shipped[3] <= 0.02, shipped
+
+
+def _escape(c, r, e):
+    return tuple(float(v) for v in evaluate(F.escape_in_cone, cos_o=np.float64(c), roughness=np.float64(r),
+                                            eta=np.float64(e)))
 
 
 def test_02_escape_limits():
-    """A mirror lobe stays inside the cone (x = 1); a rough one spreads (x falls with alpha eta)."""
-    def x(c, r, e):
-        return float(evaluate(F.escape_in_cone, cos_o=np.float64(c), roughness=np.float64(r), eta=np.float64(e)))
-
-    assert x(1.0, 0.0, 3.0) == pytest.approx(1.0, abs=1e-9)
-    assert x(1.0, 0.3, 1.5) > x(1.0, 0.3, 3.0) > x(1.0, 0.6, 3.0)
-    assert x(1.0, 0.3, 2.2) > x(0.34, 0.3, 2.2)
+    """A mirror's lobe stays inside the cone (P = x = 1) but at grazing, where its mirror direction is on the
+    edge (half); without an interface the cone is the hemisphere (P = 1 however rough); a rough lobe spreads
+    (P falls with alpha and eta, and toward grazing); always a share."""
+    for e in (1.1, 1.5, 3.0):
+        assert _escape(1.0, 0.0, e) == pytest.approx((1.0, 1.0), abs=1e-9)
+        assert _escape(0.3, 0.0, e)[0] == pytest.approx(1.0, abs=1e-6)
+        assert _escape(0.0, 0.0, e)[0] == pytest.approx(0.5, abs=1e-6)
+    for c in (1.0, 0.5, 0.0):
+        assert _escape(c, 1.0, 1.0) == (1.0, 1.0)
+    assert _escape(1.0, 0.3, 1.5)[0] > _escape(1.0, 0.3, 3.0)[0] > _escape(1.0, 0.6, 3.0)[0]
+    assert _escape(1.0, 0.3, 2.2)[0] > _escape(0.34, 0.3, 2.2)[0]
+    grid = [_escape(c, r, e) for c in np.linspace(0, 1, 11) for r in (0, 0.3, 1) for e in (1.0, 1.0001, 1.5, 3.0)]
+    assert all(0.0 <= p <= 1.0 and 0.0 <= x <= 1.0 for p, x in grid), grid
 
 
 def _weight(cos_o, eta, roughness, albedo):
@@ -54,23 +62,17 @@ def test_03_mirror_base_is_the_exact_series():
 
 
 def test_04_rough_conductor_under_a_coat_matches_the_random_walk():
-    """Directional albedo of the base's share, (1 - F) w E, against a random walk through a smooth coat
-    over rough gold and copper: IOR 1.5-3, roughness 0.1-0.7, views 0-70 degrees. Measured: mean 0.026,
-    max 0.062 (the previous blend of mirror and diffuse exchange by roughness: mean 0.076, max 0.139;
-    it was +0.09 for rough gold under IOR 2.2 at 70 degrees, where total internal reflection traps light)."""
-    errors = []
-    for n, k in (GOLD, COPPER):
-        for eta in (1.5, 2.2, 3.0):
-            for r in (0.1, 0.3, 0.5, 0.7):
-                for c in (1.0, 0.707, 0.342):
-                    truth, albedo = escape.random_walk(c, eta, r, n, k, paths=4000)
-                    w, f = _weight(c, eta, r, albedo)
-                    errors.append(np.abs((w - truth) * albedo * (1 - f)).max())
-    assert np.mean(errors) <= 0.035 and np.max(errors) <= 0.1, (np.mean(errors), np.max(errors))
-    # the issue's case: rough gold (0.3) under IOR 2.2 at 70 degrees, which the old model had 0.12 too bright
-    truth, albedo = escape.random_walk(0.342, 2.2, 0.3, *GOLD, paths=8000)
-    w, f = _weight(0.342, 2.2, 0.3, albedo)
-    assert np.abs((w - truth) * albedo * (1 - f)).max() <= 0.05
+    """Directional albedo of the base's share, (1 - F) w E, with the albedos the layer gives the weight
+    (albedo_under), against escape.random_walk through a smooth coat over rough gold and copper
+    (escape.WEIGHT_CASES: IOR 1.5-3, roughness 0.1-0.7, views 0-70 degrees). Measured: mean 0.023, max 0.066
+    (the previous escape model: 0.041 and 0.111). This walk approximates the base's multiple scattering
+    (a masked reflection reflects once more, mirrored up), which keeps a rough metal's trapped light trapped
+    longer than the full walk does (stochastic.py, which ESCAPE_TRAP is fitted to: tests/test_escape_chain.py)."""
+    e = np.abs(escape.weight_errors(escape.weight_walk())).max(axis=1)
+    assert e.mean() <= 0.026 and e.max() <= 0.075, (e.mean(), e.max())
+    # the issue's case: rough gold (0.3) under IOR 2.2 at 70 degrees, which the first model had 0.12 too bright
+    (err,) = np.abs(escape.weight_errors(escape.weight_walk(8000, cases=((0.342, 2.2, 0.3, "gold"),)))).max(axis=1)
+    assert err <= 0.03, err
 
 
 def _rough_escape(c, eta, r):

@@ -52,12 +52,13 @@ def test_04_limits():
     for c in (1.0, 0.5, 1e-4):
         f = evaluate(F.fresnel_dielectric, cos_i=c, eta=1.0)
         np.testing.assert_array_equal(evaluate(F.trapped_share, cos_o=c, fresnel_o=f, eta=1.0, roughness=0.4,
-                                               albedo=gold), 0.0)
+                                               albedo=gold, trapped_albedo=gold), 0.0)
     for eta in (1.0001, 1.5, 3.0):
         for r in (0.0, 0.3, 1.0):
             for E in (np.zeros(3), gold, np.ones(3)):
                 f = evaluate(F.fresnel_dielectric, cos_i=0.3, eta=eta)
-                s = evaluate(F.trapped_share, cos_o=0.3, fresnel_o=f, eta=eta, roughness=r, albedo=E)
+                s = evaluate(F.trapped_share, cos_o=0.3, fresnel_o=f, eta=eta, roughness=r, albedo=E,
+                             trapped_albedo=np.sqrt(E))
                 assert np.all((s >= 0) & (s <= 1)) and np.all(np.isfinite(s)), (eta, r, E, s)
     assert evaluate(F.trapped_alpha, seen_alpha=0.0) == 0.0
     assert evaluate(F.trapped_alpha, seen_alpha=1.0) <= 1.0

@@ -1,5 +1,6 @@
 """Escape of a glossy base's lobe through a smooth coat, integrated numerically; the fit behind
-``formulas.ESCAPE_FIT`` and the random walk that checks ``coating_weight`` against it.
+``formulas.ESCAPE_FIT`` and a simple random walk that checks ``coating_weight`` against it (ESCAPE_TRAP, the
+trapped light's escape, is fitted to the full walk: ``escape_chain.py``).
 
 A view ray refracted into a coat of relative IOR eta meets a GGX base (alpha) at cos_t. Of the light
 the base reflects (visible-normal sampling, Heitz 2018; weight G1 of the reflected direction), the
@@ -10,8 +11,11 @@ test that the shipped fit is current recomputes it exactly.
     PYTHONPATH=addon:lab python -m lama_lab.escape   # integrate, fit, print the constants for formulas.py
 """
 
+import contextlib
+
 import numpy as np
 
+from lama_layers.core import presets
 from lama_layers.core.physics import formulas as F
 from lama_layers.core.physics.ops import evaluate
 
@@ -94,21 +98,27 @@ def _grid():
     return np.sqrt(1.0 - s * s), r, e
 
 
+@contextlib.contextmanager
+def constants(fit=None, trap=None):
+    """The formulas evaluated with ESCAPE_FIT = fit and ESCAPE_TRAP = trap (None: the shipped ones) in the block."""
+    shipped = F.ESCAPE_FIT, F.ESCAPE_TRAP
+    try:
+        if fit is not None:
+            F.ESCAPE_FIT = tuple(float(x) for x in fit)
+        if trap is not None:
+            F.ESCAPE_TRAP = tuple(float(x) for x in trap)
+        yield
+    finally:
+        F.ESCAPE_FIT, F.ESCAPE_TRAP = shipped
+
+
 def fitted_escape(theta=None):
-    """T over the table as the formulas model it (escape_in_cone with theta; the shipped fit by default)."""
+    """(T, P) over the table as the formulas model them (cone_escape under a smooth coat), with ESCAPE_FIT = theta
+    (the shipped fit by default)."""
     c, r, e = _grid()
-    if theta is None:
-        near = evaluate(F.escape_in_cone, cos_o=c, roughness=r, eta=e)
-    else:
-        k, p, q, b = theta
-        c = np.maximum(c, 1e-4)
-        w = r ** 2 * (k * e * c ** q - b * np.log(c))
-        near = 1.0 / (1.0 + np.abs(w) ** p)
-    near = np.asarray(near).reshape(c.shape)
-    fo = _fresnel(c, e)
-    pin = 1.0 / e ** 2 + (1.0 - 1.0 / e ** 2) * near
-    f_avg = np.asarray(evaluate(F.fresnel_average, eta=e)).reshape(c.shape)
-    return pin * ((1.0 - fo) * near + (1.0 - f_avg) * (1.0 - near))
+    with constants(fit=theta):
+        p, t = evaluate(F.cone_escape, cos_o=c, eta=e, roughness=r, through=1.0 - _fresnel(c, e))
+    return np.asarray(t).reshape(c.shape), np.asarray(p).reshape(c.shape)
 
 
 def fit_weights():
@@ -134,14 +144,24 @@ def least_squares(res, start, iterations):
     return th
 
 
-def fit(t, start=None, iterations=500):
-    """Least squares (Levenberg-Marquardt) of the escape model's constants to the table t."""
+def _residuals(t, p, theta):
+    tm, pm = fitted_escape(theta)
     wgt = fit_weights()
+    return np.concatenate([(wgt * (tm - t)).ravel(), (wgt * (pm - p)).ravel()])
 
-    def res(x):
-        return (wgt * (fitted_escape(x) - t)).ravel()
 
-    return least_squares(res, start if start is not None else F.ESCAPE_FIT, iterations)
+def fit(t, p, start=None, iterations=300):
+    """Least squares (Levenberg-Marquardt) of ESCAPE_FIT to the table's T and P, both weighted by fit_weights."""
+    return least_squares(lambda x: _residuals(t, p, x), start if start is not None else F.ESCAPE_FIT, iterations)
+
+
+def fit_error(t, p, theta=None):
+    """(weighted RMS over T and P, mean |T error|, weighted max |T error|, mean |P error|) of a fit (the shipped
+    one by default) on the table (t, p)."""
+    tm, pm = fitted_escape(theta)
+    we = fit_weights() * (tm - t)
+    return (float(np.sqrt(np.mean(_residuals(t, p, theta) ** 2))), float(np.abs(tm - t).mean()),
+            float(np.abs(we).max()), float(np.abs(pm - p).mean()))
 
 
 def random_walk(cos_o, eta, roughness, n, k, paths=20000, seed=0, bounces=80):
@@ -178,11 +198,41 @@ def random_walk(cos_o, eta, roughness, n, k, paths=20000, seed=0, bounces=80):
     return out / first, first
 
 
-def fit_error(t, theta=None):
-    """(weighted RMS, mean |error|, weighted max |error|) of a fit (the shipped one by default) on t."""
-    err = fitted_escape(theta) - t
-    we = fit_weights() * err
-    return float(np.sqrt(np.mean(we ** 2))), float(np.abs(err).mean()), float(np.abs(we).max())
+# The weight walk's cases: rough gold and copper under smooth clear coats of IOR 1.5-3, roughness 0.1-0.7, views
+# 0-70 degrees (tests/test_escape.py::test_04 holds the weight's level on them).
+WEIGHT_CASES = tuple((c, eta, r, metal) for metal in ("gold", "copper") for eta in (1.5, 2.2, 3.0)
+                     for r in (0.1, 0.3, 0.5, 0.7) for c in (1.0, 0.707, 0.342))
+
+
+def weight_walk(paths=4000, cases=WEIGHT_CASES):
+    """random_walk at each case: [(cos_o, eta, roughness, metal, weight, first-bounce albedo)], deterministic."""
+    out = []
+    for c, eta, r, metal in cases:
+        truth, albedo = random_walk(c, eta, r, *presets.conductor(metal), paths=paths)
+        out.append((c, eta, r, metal, truth, albedo))
+    return out
+
+
+def model_weight(cos_o, eta, roughness, metal):
+    """coating_weight for a smooth clear coat over the metal, with the albedos the layer gives it (albedo_under)."""
+    n, k = (np.array(v) for v in presets.conductor(metal))
+    E, Et = evaluate(F.albedo_under, albedo=evaluate(F.conductor_albedo, n=n, k=k, tint=np.ones(3)),
+                     conductor_n=n, conductor_k=k, surface_ior=1.0, ior=eta)
+    fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(cos_o), eta=np.float64(eta))
+    w = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, eta=np.float64(eta),
+                 absorption_color=np.ones(3), absorption_radius=np.float64(1.0), thickness=np.float64(0.0),
+                 base_roughness=np.float64(roughness), base_albedo=E, trapped_albedo=Et, top_roughness=np.float64(0.0))
+    return np.asarray(w), float(fo)
+
+
+def weight_errors(walk, fit=None, trap=None):
+    """The coating weight minus the weight walk, as light: (w - truth) albedo (1 - F), (cases, RGB)."""
+    out = []
+    with constants(fit=fit, trap=trap):
+        for c, eta, r, metal, truth, albedo in walk:
+            w, fo = model_weight(c, eta, r, metal)
+            out.append((w - truth) * albedo * (1.0 - fo))
+    return np.array(out)
 
 
 def rough_transmission(cos_o, eta, roughness, paths=20000, seed=0):
@@ -199,11 +249,10 @@ def rough_transmission(cos_o, eta, roughness, paths=20000, seed=0):
 
 
 if __name__ == "__main__":
-    t, _ = table()
-    def report(label, theta, err):
-        print(f"{label} ESCAPE_FIT = {theta}  weighted RMS {err[0]:.4f}, mean {err[1]:.4f}, weighted max {err[2]:.3f}")
-
-    report("shipped ", F.ESCAPE_FIT, fit_error(t))
-    th = fit(t)
-    report("refitted", tuple(round(float(x), 4) for x in th), fit_error(t, th))
-
+    t, p = table()
+    print("shipped  ESCAPE_FIT =", F.ESCAPE_FIT, " (weighted RMS, mean |T err|, weighted max, mean |P err|)",
+          np.round(fit_error(t, p), 4))
+    th = fit(t, p)
+    print("refitted ESCAPE_FIT =", tuple(round(float(x), 4) for x in th), np.round(fit_error(t, p, th), 4))
+    e = np.abs(weight_errors(weight_walk())).max(axis=1)
+    print(f"weight walk (test_04's measure): mean {e.mean():.4f}, max {e.max():.3f}")

@@ -1,24 +1,21 @@
-"""Rough Coating through the whole chain against the random walk, and a calibration of the escape constants to it.
+"""Rough Coating through the whole chain against the random walk, and the fit of ESCAPE_TRAP to it.
 
-``formulas.ESCAPE_FIT`` is the fit to ``escape.py``'s integration of the quantity ``escape_in_cone`` stands for
-(the share of the base's lobe near the mirror direction). Through the coating weight's other approximations (the
-trapped light's escape, the albedos it meets, the lobe drawn at alpha eta) that leaves Rough Coating 0.005-0.011
-too bright at 30-75 degrees for metals under smooth coats, against the walk (``stochastic.reference_table()``),
-which the geometric truth confirms in a white furnace (``truth_furnace``). ``fit`` calibrates the same four
-constants to that walk through the chain and, so that the weight of a metal rougher than the table's (at most
-0.3) does not drift, to the weight's own walk (``escape.random_walk``, tests/test_escape.py::test_04's cases).
-The calibration is measured, not shipped: docs/NOTES.md has what it did to the comparison set.
+``formulas.ESCAPE_FIT`` is the fit to ``escape.py``'s integration of the share of a base's lobe inside the escape
+cone (and of what leaves at once); the light beyond the cone, trapped by total internal reflection, leaves at
+``formulas.ESCAPE_TRAP``'s rate per bounce, which only a walk through the layer measures. ``fit_trap`` fits it to
+the full walk (``stochastic.albedo_grid``: the microsurface walk validated against the geometric truth,
+``truth_furnace``) through the chain, on METALS: gold and copper of roughness 0.1-0.7 under smooth clear coats of
+IOR 1.5-3, views 0-80 degrees. ``errors`` measures the chain on the reference table's metals under smooth coats
+(``stochastic.reference_table()``: clear and tinted, IOR 1.1-3, roughness up to 0.3, views 0-85 degrees).
 
 The chain, per slab and view (numpy, the formulas as the layer evaluates them): the top's Fresnel F, then the
 base's share (1 - F) F_b(mu_t) M(f0, alpha) w, F_b the metal's Fresnel relative to the coat at the refracted
 angle, M its own multi-GGX darkening (``multiscatter_fresnel``: what the closure keeps with ``lobe_energy``), w
-``base_weight`` (Rough Coating) with ``albedo_under``'s albedos. Slabs: every metal under a smooth coat of the
-table (clear and tinted, IOR 1.1-3), the views 0-85 degrees. ``tests/test_escape_chain.py`` holds its level.
+``base_weight`` (Rough Coating) with ``albedo_under``'s albedos. ``tests/test_escape_chain.py`` holds its level
+and that the shipped ESCAPE_TRAP is the fit.
 
-    PYTHONPATH=addon:lab python -m lama_lab.escape_chain    (the shipped constants' errors and a calibration)
+    PYTHONPATH=addon:lab python -m lama_lab.escape_chain    (the chain's errors, and ESCAPE_TRAP refitted)
 """
-
-import contextlib
 
 import numpy as np
 
@@ -30,10 +27,7 @@ from lama_layers.core.physics.ops import evaluate
 from . import escape
 from . import stochastic as S
 
-GOLD, COPPER = presets.conductor("gold"), presets.conductor("copper")
-# the weight walk's cases: metals of roughness 0.1-0.7 under smooth coats of IOR 1.5-3, views 0-70 degrees
-WEIGHT_CASES = tuple((c, eta, r, n, k) for n, k in (GOLD, COPPER) for eta in (1.5, 2.2, 3.0)
-                     for r in (0.1, 0.3, 0.5, 0.7) for c in (1.0, 0.707, 0.342))
+GOLD = presets.conductor("gold")
 
 
 def slabs(table):
@@ -61,70 +55,56 @@ def albedo(slab, cos_o):
     return top + (1.0 - top) * fb * own * w
 
 
-@contextlib.contextmanager
-def _escape_fit(theta):
-    """The formulas evaluated with ESCAPE_FIT = theta (None: the shipped constants) inside the block."""
-    shipped = F.ESCAPE_FIT
-    try:
-        if theta is not None:
-            F.ESCAPE_FIT = tuple(float(x) for x in theta)
-        yield
-    finally:
-        F.ESCAPE_FIT = shipped
+def errors(table):
+    """Rough Coating minus the reference table's walk, (slabs, views, RGB), for its metals under smooth coats."""
+    return np.array([albedo(table.slabs[i], table.cos_o) - table.mean[i] for i in slabs(table)])
 
 
-def errors(table, theta=None):
-    """Rough Coating minus the walk, (slabs, views, RGB), with ESCAPE_FIT = theta (the shipped one by default)."""
-    with _escape_fit(theta):
-        return np.array([albedo(table.slabs[i], table.cos_o) - table.mean[i] for i in slabs(table)])
+# The metals ESCAPE_TRAP is fitted on: gold and copper of roughness 0.1-0.7 under smooth clear coats of IOR 1.5-3,
+# views 0-80 degrees, walked by stochastic.albedo_grid (deterministic per point).
+METALS = tuple((metal, eta, r) for metal in ("gold", "copper") for eta in (1.5, 2.0, 2.5, 3.0)
+               for r in (0.1, 0.2, 0.3, 0.4, 0.5, 0.7))
+METAL_COS = (1.0, 0.866, 0.643, 0.342, 0.174)
+METAL_PATHS = 8000
+# Errors count as much of an image as they cover: each view's share of a sphere seen orthographically (the band of
+# the disc between the views' midpoints, sin^2 theta).
+_EDGES = np.radians(np.r_[0.0, 0.5 * (np.degrees(np.arccos(METAL_COS[1:])) + np.degrees(np.arccos(METAL_COS[:-1]))),
+                          90.0])
+METAL_WEIGHTS = np.diff(np.sin(_EDGES) ** 2)
 
 
-def weight_walk(paths=4000):
-    """The weight walk at WEIGHT_CASES: (cos_o, eta, roughness, the base's albedo, the weight), deterministic."""
-    out = []
-    for c, eta, r, n, k in WEIGHT_CASES:
-        truth, albedo = escape.random_walk(c, eta, r, n, k, paths=paths)
-        out.append((c, eta, r, albedo, truth))
-    return out
+def metal_slabs():
+    return [S.Slab(coats=(S.Coat(ior=eta),), base=S.Conductor(*presets.conductor(metal), r))
+            for metal, eta, r in METALS]
 
 
-def weight_errors(walk, theta=None):
-    """The coating weight minus the weight walk, as light: (w - truth) E (1 - F), (cases, RGB)."""
-    out = []
-    with _escape_fit(theta):
-        for c, eta, r, albedo, truth in walk:
-            fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(c), eta=np.float64(eta))
-            w = evaluate(F.coating_weight, cos_o=np.float64(c), fresnel_o=fo, eta=np.float64(eta),
-                         absorption_color=np.ones(3), absorption_radius=np.float64(1.0), thickness=np.float64(0.0),
-                         base_roughness=np.float64(r), base_albedo=albedo, trapped_albedo=albedo,
-                         top_roughness=np.float64(0.0))
-            out.append((np.asarray(w) - truth) * albedo * (1.0 - float(fo)))
-    return np.array(out)
+def metal_walk(paths=METAL_PATHS):
+    """The walk's directional albedo of metal_slabs() at METAL_COS: (slabs, views, RGB)."""
+    return S.albedo_grid(metal_slabs(), METAL_COS, paths=paths).mean
 
 
-def residuals(table, walk, theta=None):
-    return np.concatenate([errors(table, theta).ravel(), weight_errors(walk, theta).ravel()])
+def metal_errors(walk, trap=None):
+    """Rough Coating minus metal_walk()'s walk, (slabs, views, RGB), with ESCAPE_TRAP = trap (the shipped one)."""
+    with escape.constants(trap=trap):
+        return np.array([albedo(s, np.array(METAL_COS)) - w for s, w in zip(metal_slabs(), walk, strict=True)])
 
 
-def fit(table, walk, start=None, iterations=40):
-    """Least squares (Levenberg-Marquardt) of ESCAPE_FIT to both walks (the shipped constants to start)."""
-    return escape.least_squares(lambda x: residuals(table, walk, x),
-                                start if start is not None else F.ESCAPE_FIT, iterations)
-
-
-def rms(table, walk, theta=None):
-    return float(np.sqrt(np.mean(residuals(table, walk, theta) ** 2)))
+def fit_trap(walk, start=None, iterations=40):
+    """Least squares (Levenberg-Marquardt) of ESCAPE_TRAP to metal_walk(), each view weighted by METAL_WEIGHTS,
+    ESCAPE_FIT as shipped."""
+    weights = np.sqrt(METAL_WEIGHTS)[None, :, None]
+    return escape.least_squares(lambda x: (metal_errors(walk, x) * weights).ravel(),
+                                start if start is not None else F.ESCAPE_TRAP, iterations)
 
 
 def summary(e):
-    """(mean |error|, mean |error| at 0-75 degrees, max |error|) of an errors() array."""
+    """(mean |error|, mean |error| at the first five views, max |error|) of an errors() array (for the reference
+    table those are 0-75 degrees)."""
     return float(np.abs(e).mean()), float(np.abs(e[:, :5]).mean()), float(np.abs(e).max())
 
 
 if __name__ == "__main__":
-    t, walk = S.reference_table(), weight_walk()
-    th = fit(t, walk)
-    for label, theta in (("shipped", F.ESCAPE_FIT), ("calibrated", tuple(round(float(x), 4) for x in th))):
-        e, we = errors(t, theta), np.abs(weight_errors(walk, theta)).max(axis=1)
-        print(f"{label:10s} ESCAPE_FIT {tuple(theta)}  chain mean / 0-75 / max {np.round(summary(e), 4)}, "
-              f"weight walk mean {we.mean():.4f} max {we.max():.3f}")
+    print("reference table's metals, chain mean / 0-75 / max", np.round(summary(errors(S.reference_table())), 4))
+    walk = metal_walk()
+    for label, trap in (("shipped ", F.ESCAPE_TRAP), ("refitted", tuple(round(float(x), 4) for x in fit_trap(walk)))):
+        print(f"{label} ESCAPE_TRAP {trap}  metals mean / max", np.round(summary(metal_errors(walk, trap))[::2], 4))

@@ -62,12 +62,12 @@ def share(eta, roughness, theta_o, paths=3000, seed=0):
     e = st.brdf_cos(s, st.in_plane(theta_o), HEMISPHERE, paths, seed, split_base=True)
     first = (e.mean * HEMISPHERE_W[:, None]).sum(axis=0)
     later = (e.later * HEMISPHERE_W[:, None]).sum(axis=0)
-    # the albedo the conductor shader gives trapped_share: its F0 relative to the coat
-    albedo = evaluate(F.conductor_albedo, n=np.asarray(s.base.n) / eta, k=np.asarray(s.base.k) / eta,
-                      tint=np.ones(3))
+    # the albedos the conductor shader gives trapped_share: its Fresnel relative to the coat, averaged
+    returned, trapped = evaluate(F.conductor_albedos, n=np.asarray(s.base.n) / eta, k=np.asarray(s.base.k) / eta,
+                                 eta=eta)
     c = float(np.cos(np.radians(theta_o)))
     model = evaluate(F.trapped_share, cos_o=c, fresnel_o=evaluate(F.fresnel_dielectric, cos_i=c, eta=eta),
-                     eta=eta, roughness=roughness, albedo=albedo)
+                     eta=eta, roughness=roughness, albedo=returned, trapped_albedo=trapped)
     return later / (first + later), np.asarray(model)
 
 

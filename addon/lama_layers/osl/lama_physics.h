@@ -148,16 +148,51 @@ float lama_fresnel_average(float eta)
     return (max(eta, 1.0) - 1.0) / (4.08567 + (1.00071 * max(eta, 1.0)));
 }
 
-// Share x of a GGX lobe (alpha = roughness^2) that a view ray refracted into a coat of relative IOR eta makes on
-// the base and that stays near the mirror direction inside the escape cone: 1 for a mirror, falling
-// with alpha eta and toward grazing views (where the mirror direction nears the cone's edge).
-// A fit to the numerical integral (ESCAPE_FIT): x = 1 / (1 + w^p),
-// w = alpha (k eta cos_o^q + b ln(1 / cos_o)): 0 for a mirror, k alpha eta at normal view, the
-// logarithm taking over toward grazing.
-float lama_escape_in_cone(float cos_o, float roughness, float eta)
+// Where the escape cone's edge and the horizon are, seen from the mirror direction of a view at cos_o refracted
+// into a coat of relative IOR eta >= 1 (theta' inside; the cone's half-angle theta_c, sin theta_c = 1 / eta): the
+// tangents of the half-angles a reflection must turn by to reach the edge -- in the plane of incidence toward it,
+// tan((theta_c - theta') / 2), away from it, tan((theta_c + theta') / 2), across the plane tan(theta_c / 2) -- and
+// to reach the horizon in the plane, tan((90 deg -+ theta') / 2) (across it, tan 45 deg = 1). A facet tilted by t
+// turns the reflection by 2 t, so these are the facet slopes that reach the edge and the horizon.
+// sin(theta_c - theta') = cos_o^2 / (eta (cos theta' + eta cos theta_c sin theta')): no cancellation at grazing,
+// where theta' nears theta_c and the first tangent is 0.
+void lama_cone_edge(float cos_o, float eta, output float t_minus_out, output float t_plus_out, output float t_perp_out, output float h_minus_out, output float h_plus_out)
 {
-    float c = clamp(cos_o, 0.0001, 1.0);
-    return 1.0 / (1.0 + pow(max(lama_alpha(roughness) * (((2.555 * max(eta, 1.0)) * pow(c, 3.3251)) - (16.4692 * log(c))), 0.0), 1.9256));
+    float e = max(eta, 1.0);
+    float inv = 1.0 / e;
+    float mu_c = sqrt(max(1.0 - (inv * inv), 0.0));
+    float c = clamp(cos_o, 0.0, 1.0);
+    float st = sqrt(max(1.0 - (c * c), 0.0)) * inv;
+    float ct = sqrt(max(1.0 - (st * st), 0.0));
+    t_minus_out = (c * c) / max((e * (ct + ((e * mu_c) * st))) * ((1.0 + (mu_c * ct)) + (inv * st)), 1e-12);
+    t_plus_out = ((inv * ct) + (mu_c * st)) / max((1.0 + (mu_c * ct)) - (inv * st), 1e-06);
+    t_perp_out = inv / (1.0 + mu_c);
+    h_minus_out = ct / (1.0 + st);
+    h_plus_out = ct / max(1.0 - st, 1e-06);
+}
+
+// Of the GGX lobe (alpha = roughness^2) a base reflects a view ray refracted into a coat of relative IOR eta
+// into, the share P inside the escape cone and the share x near the mirror direction. The facet slopes that keep
+// the reflection inside the cone (cone_edge) are q of GGX's, those that keep it above the horizon q_h
+// (_slopes_within, at s alpha); the directions between, beyond the cone, are the more often masked the rougher
+// the base, so of the light that leaves the base
+//     P = q / (q + (q_h - q) gamma),   gamma = 1 / (1 + c alpha^2 eta^-u),
+// and x = q^m (ESCAPE_FIT = (s, c, u, m)). 1 for a mirror and at eta = 1 (the cone is the hemisphere), about half
+// at grazing, where the mirror direction is on the edge. Against the numerical integral (IOR 1.05-3, roughness
+// 0.05-1, views 0-84 degrees): P within 0.015 on average, 0.14 at most.
+void lama_escape_in_cone(float cos_o, float roughness, float eta, output float inside_out, output float near_out)
+{
+    float t_minus_3;
+    float t_plus_4;
+    float t_perp_5;
+    float h_minus_6;
+    float h_plus_7;
+    lama_cone_edge(cos_o, eta, t_minus_3, t_plus_4, t_perp_5, h_minus_6, h_plus_7);
+    float a = lama_alpha(roughness);
+    float sa2 = (0.99221521 * a) * a;
+    float q = ((t_perp_5 / sqrt(max(sa2 + (t_perp_5 * t_perp_5), 1e-30))) * 0.5) * ((t_minus_3 / sqrt(max(sa2 + (t_minus_3 * t_minus_3), 1e-30))) + (t_plus_4 / sqrt(max(sa2 + (t_plus_4 * t_plus_4), 1e-30))));
+    inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(max(sa2 + 1.0, 1e-30))) * 0.5) * ((h_minus_6 / sqrt(max(sa2 + (h_minus_6 * h_minus_6), 1e-30))) + (h_plus_7 / sqrt(max(sa2 + (h_plus_7 * h_plus_7), 1e-30))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0;
+    near_out = (eta > 1.0001) ? pow(q, 2.1373) : 1.0;
 }
 
 // Share of the light inside a coat of relative IOR eta >= 1 and this roughness, heading up along the
@@ -193,41 +228,44 @@ float lama_rough_escape(float cos_o, float fresnel_o, float eta, float roughness
 }
 
 // Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1, seen at
-// cos_o outside: the share P inside the escape cone, P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share
-// T1 = P (T x + (1 - F_avg)(1 - x)) that leaves at once (x: the share near the mirror direction,
-// escape_in_cone; T = through: what the coat lets out of it, 1 - F(cos_o, eta) when smooth,
-// rough_escape when rough).
+// cos_o outside: the share P inside the escape cone and the share T1 = P (T x + (1 - F_avg)(1 - x)) that
+// leaves at once (escape_in_cone's P and x, the share near the mirror direction; T = through: what the coat
+// lets out of it, 1 - F(cos_o, eta) when smooth, rough_escape when rough).
 void lama_cone_escape(float cos_o, float eta, float roughness, float through, output float inside_out, output float direct_out)
 {
-    float near = lama_escape_in_cone(cos_o, roughness, eta);
-    float P = ((1.0 - (1.0 / (eta * eta))) * near) + (1.0 / (eta * eta));
-    inside_out = P;
-    direct_out = P * mix(1.0 - lama_fresnel_average(eta), through, near);
+    float inside_8;
+    float near_9;
+    lama_escape_in_cone(cos_o, roughness, eta, inside_8, near_9);
+    inside_out = inside_8;
+    direct_out = inside_8 * mix(1.0 - lama_fresnel_average(eta), through, near_9);
 }
 
-// The light a glossy base (this albedo E and roughness) sends out through a coat, per unit it reflects
-// first, split into what leaves at its first try and what leaves after further bounces on the base.
-// Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape);
-// the in-cone rest P - T1 returns like the first time and bounces with E:
-//     again = E tau^2 T1 / (1 - E tau^2 (1 - T1));
-// the share 1 - P beyond the cone is totally reflected and goes on bouncing on the base until it scatters
-// into the cone, which a rough base does sooner: escape K = e_out (1 + h) / 2 per bounce,
-// h = alpha^2 / (alpha^2 + ESCAPE_TRAP), and
+// The light a glossy base (this albedo E and roughness) sends out through a coat of relative IOR eta, per unit
+// it reflects first, split into what leaves at its first try and what leaves after further bounces on the base.
+// Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape).
+// The share 1 - P beyond the cone is totally reflected and goes on bouncing on the base, each bounce turning it
+// by the base's slopes, until it scatters into the cone: escape K = kappa e_out per bounce,
+// kappa = kappa_max s / (s + c_k), s = (alpha / tan(theta_c / 2))^2 (ESCAPE_TRAP = (kappa_max, c_k)): a smooth
+// base's trapped light is far beyond the edge for its slopes and stays trapped longer; and
 //     trapped = E' K / (1 - E' (r_in + e_out - K)),
-// E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under).
+// E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under). The in-cone rest
+// P - T1 returns like the first time and bounces with E, again in the cone or beyond it:
+//     again = E (tau^2 T1 + tau (1 - P) trapped) / (1 - E tau^2 (P - T1)).
 // first = tau^2 T1, later = tau^2 (P - T1) again + tau (1 - P) trapped (tau: the absorption along the
 // refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two,
 // trapped_share takes later's part of them.
-void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, color e_out, color r_in, float roughness, output color first_out, output color later_out)
+void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, color e_out, color r_in, float roughness, float eta, output color first_out, output color later_out)
 {
     color E = clamp(albedo, 0.0, 1.0);
     color tau2 = tau * tau;
-    color e_tau2 = E * tau2;
     float a = lama_alpha(clamp(roughness, 0.0, 1.0));
-    color K = e_out * (0.5 + (((0.5 * a) * a) / ((a * a) + 0.048)));
+    float z = pow((a * max(eta, 1.0)) * (1.0 + sqrt(max(1.0 - (1.0 / (max(eta, 1.0) * max(eta, 1.0))), 0.0))), 0.7622);
+    color K = e_out * ((0.9322 * z) / (z + 0.5156));
     color Et = clamp(trapped_albedo, 0.0, 1.0);
+    color trapped = (Et * K) / max(1.0 - (Et * ((r_in + e_out) - K)), 1e-06);
+    color beyond = (tau * (1.0 - inside)) * trapped;
     first_out = tau2 * direct;
-    later_out = ((tau2 * (inside - direct)) * ((e_tau2 * direct) / max(1.0 - (e_tau2 * (1.0 - direct)), 1e-06))) + ((tau * (1.0 - inside)) * ((Et * K) / max(1.0 - (Et * ((r_in + e_out) - K)), 1e-06)));
+    later_out = ((tau2 * (inside - direct)) * ((E * ((tau2 * direct) + beyond)) / max(1.0 - ((E * tau2) * (inside - direct)), 1e-06))) + beyond;
 }
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
@@ -251,18 +289,18 @@ color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorpt
     color E = clamp(base_albedo, 0.0, 1.0);
     color tau = (x > 0.0) ? pow(clamp(absorption_color, 0.0, 1.0), x / lama_refracted_cos(cos_o, e)) : color(1.0);
     float F = clamp(fresnel_o, 0.0, 1.0);
-    color e_out_3;
-    color r_in_4;
-    lama_diffuse_exchange(e, absorption_color, x, e_out_3, r_in_4);
-    float inside_5;
-    float direct_6;
-    lama_cone_escape(cos_o, e, r_b, lama_rough_escape(cos_o, F, e, top_roughness), inside_5, direct_6);
+    color e_out_10;
+    color r_in_11;
+    lama_diffuse_exchange(e, absorption_color, x, e_out_10, r_in_11);
+    float inside_12;
+    float direct_13;
+    lama_cone_escape(cos_o, e, r_b, lama_rough_escape(cos_o, F, e, top_roughness), inside_12, direct_13);
     color Et = clamp(trapped_albedo, 0.0, 1.0);
-    color first_7;
-    color later_8;
-    lama_glossy_bounces(E, Et, tau, inside_5, direct_6, e_out_3, r_in_4, r_b, first_7, later_8);
-    color w_lobe = first_7 + later_8;
-    color w_diffuse = (tau * e_out_3) / max(1.0 - (Et * r_in_4), 1e-06);
+    color first_14;
+    color later_15;
+    lama_glossy_bounces(E, Et, tau, inside_12, direct_13, e_out_10, r_in_11, r_b, e, first_14, later_15);
+    color w_lobe = first_14 + later_15;
+    color w_diffuse = (tau * e_out_10) / max(1.0 - (Et * r_in_11), 1e-06);
     return mix(w_lobe, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
 }
 
@@ -270,21 +308,21 @@ color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorpt
 // bounces on the base -- returned by the coat's Fresnel inside the cone or trapped by total internal
 // reflection beyond it: glossy_bounces' later over all of it, without absorption (tau = 1, and
 // diffuse_exchange's e_out is then the hemispherical transmittance from inside, (1 - F_avg) / eta^2,
-// r_in = 1 - e_out). Each further bounce spreads the light by the base's slopes once more, so it leaves
-// in a wider lobe around the same mirror direction (trapped_alpha) where coating_weight's total puts
-// all of it in the first lobe. The coat is taken as smooth (the conductor does not know its roughness).
-// 0 at eta = 1.
-color lama_trapped_share(float cos_o, float fresnel_o, float eta, float roughness, color albedo)
+// r_in = 1 - e_out), with the base's albedos for returned and trapped light (conductor_albedos). Each further
+// bounce spreads the light by the base's slopes once more, so it leaves in a wider lobe around the same mirror
+// direction (trapped_alpha) where coating_weight's total puts all of it in the first lobe. The coat is taken
+// as smooth (the conductor does not know its roughness). 0 at eta = 1.
+color lama_trapped_share(float cos_o, float fresnel_o, float eta, float roughness, color albedo, color trapped_albedo)
 {
     float e = max(eta, 1.0);
-    float inside_9;
-    float direct_10;
-    lama_cone_escape(cos_o, e, roughness, 1.0 - clamp(fresnel_o, 0.0, 1.0), inside_9, direct_10);
+    float inside_16;
+    float direct_17;
+    lama_cone_escape(cos_o, e, roughness, 1.0 - clamp(fresnel_o, 0.0, 1.0), inside_16, direct_17);
     float e_out = (1.0 - lama_fresnel_average(e)) / (e * e);
-    color first_11;
-    color later_12;
-    lama_glossy_bounces(albedo, albedo, 1.0, inside_9, direct_10, e_out, 1.0 - e_out, roughness, first_11, later_12);
-    return later_12 / max(first_11 + later_12, 1e-06);
+    color first_18;
+    color later_19;
+    lama_glossy_bounces(albedo, trapped_albedo, 1.0, inside_16, direct_17, e_out, 1.0 - e_out, roughness, e, first_18, later_19);
+    return later_19 / max(first_18 + later_19, 1e-06);
 }
 
 // Cosine-weighted average of a white GGX lobe's single-scattering albedo (GGX_EAVG_FIT): 1 when smooth,
@@ -386,10 +424,10 @@ float lama_layer_roughness(float top_roughness, float base_roughness, float base
 color lama_layer_albedo(float top_mix, float top_ior, color top_albedo, color base_albedo, color coat_albedo, color absorption_color, float absorption_radius, float thickness)
 {
     float m = clamp(top_mix, 0.0, 1.0);
-    color e_out_13;
-    color r_in_14;
-    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_13, r_in_14);
-    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_13) * e_out_13, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
+    color e_out_20;
+    color r_in_21;
+    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_20, r_in_21);
+    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_20) * e_out_20, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
 }
 
 // A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0)).
@@ -484,12 +522,25 @@ void lama_conductor_fresnel_averages(color n, color k, float mu_c, output color 
     beyond_out = beyond_3;
 }
 
+// A conductor's albedos (complex IOR n + ik relative to the coat above it) under a coat of relative IOR eta:
+// its Fresnel averaged over the hemisphere, for the light the coat's Fresnel returns, and over the directions
+// beyond the escape cone (mu < mu_c = sqrt(1 - 1 / eta^2)), for the light it traps.
+void lama_conductor_albedos(color n, color k, float eta, output color returned_out, output color trapped_out)
+{
+    float mu_c = sqrt(max(1.0 - (1.0 / (max(eta, 1.0) * max(eta, 1.0))), 0.0));
+    color cone_22;
+    color beyond_23;
+    lama_conductor_fresnel_averages(n, k, mu_c, cone_22, beyond_23);
+    returned_out = mix(cone_22, beyond_23, mu_c * mu_c);
+    trapped_out = beyond_23;
+}
+
 // The albedos a coat of absolute IOR ``ior`` (under air) sees its base with in the inter-reflections
 // (coating_weight's E): for the light the coat's Fresnel returns, and for the light it traps by total
 // internal reflection, which meets the base beyond the escape cone (mu < mu_c = sqrt(1 - 1 / ior^2)
 // inside).
-//   A conductor (conductor_n > 0: its complex IOR in vacuum): the average of its Fresnel relative to the
-//   coat over the hemisphere and over the directions beyond the cone, times its tint (recovered from
+//   A conductor (conductor_n > 0: its complex IOR in vacuum): conductor_albedos relative to the coat, the
+//   average of its Fresnel over the hemisphere and beyond the cone, times its tint (recovered from
 //   the albedo in air, tint F0). A metal under a dense coat reflects less near the normal and more,
 //   and whiter, toward grazing (gold's blue under IOR 1.5: F0 0.28, 0.35 over the hemisphere, 0.41
 //   beyond the cone).
@@ -502,14 +553,14 @@ void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float
 {
     color n_rel = conductor_n / max(ior, 0.0001);
     color k_rel = conductor_k / max(ior, 0.0001);
-    color cone_15;
-    color beyond_16;
-    lama_conductor_fresnel_averages(n_rel, k_rel, sqrt(max(1.0 - (1.0 / (max(ior, 1.0) * max(ior, 1.0))), 0.0)), cone_15, beyond_16);
+    color returned_24;
+    color trapped_25;
+    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_24, trapped_25);
     float eta_s = lama_relative_ior(max(surface_ior, 1.0), max(ior, 1.0));
     float f_avg = lama_fresnel_average(eta_s);
     float leave = (1.0 - f_avg) / (eta_s * eta_s);
-    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * mix(cone_15, beyond_16, sqrt(max(1.0 - (1.0 / (max(ior, 1.0) * max(ior, 1.0))), 0.0)) * sqrt(max(1.0 - (1.0 / (max(ior, 1.0) * max(ior, 1.0))), 0.0))) : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
-    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * beyond_16 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
+    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_24 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
+    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_25 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
 }
 
 // Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2.

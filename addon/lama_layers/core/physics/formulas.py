@@ -146,11 +146,11 @@ def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR
     return e_out, o.max(all_ - escaped2, 0.0)
 
 
-# Escape of a glossy lobe through the coat: lab/lama_lab/escape.py fits these to a numerical
-# integration of GGX reflection under a smooth interface; tests/test_escape.py checks they are current.
-ESCAPE_FIT = (2.555, 1.9256, 3.3251, 16.4692)
-# Trapped light leaves a rough base's lobe sooner than a mirror's: h = a^2 / (a^2 + ESCAPE_TRAP).
-ESCAPE_TRAP = 0.048
+# Escape of a glossy lobe through the coat: lab/lama_lab/escape.py fits ESCAPE_FIT (alpha's scale s, the masking
+# constants c and u, the near-mirror exponent m) to a numerical integration of GGX reflection under a smooth
+# interface, and ESCAPE_TRAP (kappa_max, c_k) to its random walk through the coat; tests/test_escape.py checks both.
+ESCAPE_FIT = (0.9961, 2.515, 2.1121, 2.1373)
+ESCAPE_TRAP = (0.9322, 0.5156, 0.7622)
 
 
 @formula
@@ -162,18 +162,56 @@ def fresnel_average(o, eta: FLOAT) -> FLOAT:
     return (e - 1.0) / (4.08567 + 1.00071 * e)
 
 
-@formula
-def escape_in_cone(o, cos_o: FLOAT, roughness: FLOAT, eta: FLOAT) -> FLOAT:
-    """Share x of a GGX lobe (alpha = roughness^2) that a view ray refracted into a coat of relative IOR eta makes on
-    the base and that stays near the mirror direction inside the escape cone: 1 for a mirror, falling
-    with alpha eta and toward grazing views (where the mirror direction nears the cone's edge).
-    A fit to the numerical integral (ESCAPE_FIT): x = 1 / (1 + w^p),
-    w = alpha (k eta cos_o^q + b ln(1 / cos_o)): 0 for a mirror, k alpha eta at normal view, the
-    logarithm taking over toward grazing."""
-    k, p, q, b = ESCAPE_FIT
-    c = o.let("c", o.clamp(cos_o, 1e-4, 1.0))
-    w = alpha(o, roughness) * (k * o.max(eta, 1.0) * o.pow(c, q) - b * o.log(c))
-    return 1.0 / (1.0 + o.pow(o.max(w, 0.0), p))
+@formula(outputs=("t_minus", "t_plus", "t_perp", "h_minus", "h_plus"))
+def cone_edge(o, cos_o: FLOAT, eta: FLOAT) -> (FLOAT, FLOAT, FLOAT, FLOAT, FLOAT):
+    """Where the escape cone's edge and the horizon are, seen from the mirror direction of a view at cos_o refracted
+    into a coat of relative IOR eta >= 1 (theta' inside; the cone's half-angle theta_c, sin theta_c = 1 / eta): the
+    tangents of the half-angles a reflection must turn by to reach the edge -- in the plane of incidence toward it,
+    tan((theta_c - theta') / 2), away from it, tan((theta_c + theta') / 2), across the plane tan(theta_c / 2) -- and
+    to reach the horizon in the plane, tan((90 deg -+ theta') / 2) (across it, tan 45 deg = 1). A facet tilted by t
+    turns the reflection by 2 t, so these are the facet slopes that reach the edge and the horizon.
+    sin(theta_c - theta') = cos_o^2 / (eta (cos theta' + eta cos theta_c sin theta')): no cancellation at grazing,
+    where theta' nears theta_c and the first tangent is 0."""
+    e = o.let("e", o.max(eta, 1.0))
+    inv = o.let("inv", 1.0 / e)
+    mu_c = o.let("mu_c", o.sqrt(o.max(1.0 - inv * inv, 0.0)))
+    c = o.let("c", o.clamp(cos_o, 0.0, 1.0))
+    st = o.let("st", o.sqrt(o.max(1.0 - c * c, 0.0)) * inv)
+    ct = o.let("ct", o.sqrt(o.max(1.0 - st * st, 0.0)))
+    t_minus = c * c / o.max(e * (ct + e * mu_c * st) * (1.0 + mu_c * ct + inv * st), 1e-12)
+    t_plus = (inv * ct + mu_c * st) / o.max(1.0 + mu_c * ct - inv * st, 1e-6)
+    return t_minus, t_plus, inv / (1.0 + mu_c), ct / (1.0 + st), ct / o.max(1.0 - st, 1e-6)
+
+
+def _slopes_within(o, sa2, t_minus, t_plus, t_perp):
+    """Share of GGX slopes (alpha^2 = sa2) in the box [-t_minus, t_plus] x [-t_perp, t_perp], from the one-dimensional
+    slope distribution's g(t) = t / sqrt(alpha^2 + t^2); at t_minus = t_plus = t_perp = t exactly the slope disc."""
+    def g(t):
+        return t / o.sqrt(o.max(sa2 + t * t, 1e-30))
+
+    return g(t_perp) * 0.5 * (g(t_minus) + g(t_plus))
+
+
+@formula(outputs=("inside", "near"))
+def escape_in_cone(o, cos_o: FLOAT, roughness: FLOAT, eta: FLOAT) -> (FLOAT, FLOAT):
+    """Of the GGX lobe (alpha = roughness^2) a base reflects a view ray refracted into a coat of relative IOR eta
+    into, the share P inside the escape cone and the share x near the mirror direction. The facet slopes that keep
+    the reflection inside the cone (cone_edge) are q of GGX's, those that keep it above the horizon q_h
+    (_slopes_within, at s alpha); the directions between, beyond the cone, are the more often masked the rougher
+    the base, so of the light that leaves the base
+        P = q / (q + (q_h - q) gamma),   gamma = 1 / (1 + c alpha^2 eta^-u),
+    and x = q^m (ESCAPE_FIT = (s, c, u, m)). 1 for a mirror and at eta = 1 (the cone is the hemisphere), about half
+    at grazing, where the mirror direction is on the edge. Against the numerical integral (IOR 1.05-3, roughness
+    0.05-1, views 0-84 degrees): P within 0.015 on average, 0.14 at most."""
+    s, cg, u, m = ESCAPE_FIT
+    t_minus, t_plus, t_perp, h_minus, h_plus = cone_edge(o, cos_o, eta)
+    a = o.let("a", alpha(o, roughness))
+    sa2 = o.let("sa2", (s * s) * a * a)
+    q = o.let("q", _slopes_within(o, sa2, t_minus, t_plus, t_perp))
+    beyond = o.max(_slopes_within(o, sa2, h_minus, h_plus, 1.0) - q, 0.0)
+    gamma = 1.0 / (1.0 + cg * a * a * o.pow(o.max(eta, 1.0), -u))
+    interface = o.gt(eta, 1.0 + ETA_EPS)
+    return o.select(interface, q / o.max(q + beyond * gamma, 1e-9), 1.0), o.select(interface, o.pow(q, m), 1.0)
 
 
 # The rough interface's transmission from inside: facets tilted beyond the critical angle reflect
@@ -226,29 +264,27 @@ def rough_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT
 @formula(outputs=("inside", "direct"))
 def cone_escape(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT, through: FLOAT) -> (FLOAT, FLOAT):
     """Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1, seen at
-    cos_o outside: the share P inside the escape cone, P = 1 / eta^2 + (1 - 1 / eta^2) x, and the share
-    T1 = P (T x + (1 - F_avg)(1 - x)) that leaves at once (x: the share near the mirror direction,
-    escape_in_cone; T = through: what the coat lets out of it, 1 - F(cos_o, eta) when smooth,
-    rough_escape when rough)."""
-    near = o.let("near", escape_in_cone(o, cos_o, roughness, eta))
-    inv_e2 = 1.0 / (eta * eta)
-    P = o.let("P", o.fma(1.0 - inv_e2, near, inv_e2))
+    cos_o outside: the share P inside the escape cone and the share T1 = P (T x + (1 - F_avg)(1 - x)) that
+    leaves at once (escape_in_cone's P and x, the share near the mirror direction; T = through: what the coat
+    lets out of it, 1 - F(cos_o, eta) when smooth, rough_escape when rough)."""
+    P, near = escape_in_cone(o, cos_o, roughness, eta)
     return P, P * o.mix(1.0 - fresnel_average(o, eta), through, near)
 
 
 @formula(outputs=("first", "later"))
 def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, e_out: COLOR,
-                   r_in: COLOR, roughness: FLOAT) -> (COLOR, COLOR):
-    """The light a glossy base (this albedo E and roughness) sends out through a coat, per unit it reflects
-    first, split into what leaves at its first try and what leaves after further bounces on the base.
-    Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape);
-    the in-cone rest P - T1 returns like the first time and bounces with E:
-        again = E tau^2 T1 / (1 - E tau^2 (1 - T1));
-    the share 1 - P beyond the cone is totally reflected and goes on bouncing on the base until it scatters
-    into the cone, which a rough base does sooner: escape K = e_out (1 + h) / 2 per bounce,
-    h = alpha^2 / (alpha^2 + ESCAPE_TRAP), and
+                   r_in: COLOR, roughness: FLOAT, eta: FLOAT) -> (COLOR, COLOR):
+    """The light a glossy base (this albedo E and roughness) sends out through a coat of relative IOR eta, per unit
+    it reflects first, split into what leaves at its first try and what leaves after further bounces on the base.
+    Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape).
+    The share 1 - P beyond the cone is totally reflected and goes on bouncing on the base, each bounce turning it
+    by the base's slopes, until it scatters into the cone: escape K = kappa e_out per bounce,
+    kappa = kappa_max s / (s + c_k), s = (alpha / tan(theta_c / 2))^2 (ESCAPE_TRAP = (kappa_max, c_k)): a smooth
+    base's trapped light is far beyond the edge for its slopes and stays trapped longer; and
         trapped = E' K / (1 - E' (r_in + e_out - K)),
-    E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under).
+    E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under). The in-cone rest
+    P - T1 returns like the first time and bounces with E, again in the cone or beyond it:
+        again = E (tau^2 T1 + tau (1 - P) trapped) / (1 - E tau^2 (P - T1)).
     first = tau^2 T1, later = tau^2 (P - T1) again + tau (1 - P) trapped (tau: the absorption along the
     refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two,
     trapped_share takes later's part of them."""
@@ -256,13 +292,17 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     P = o.let("P", inside)
     T1 = o.let("T1", direct)
     tau2 = o.let("tau2", tau * tau)
-    e_tau2 = o.let("e_tau2", E * tau2)
-    again = e_tau2 * T1 / o.max(1.0 - e_tau2 * (1.0 - T1), 1e-6)
+    kappa_max, c_k, n_k = ESCAPE_TRAP
+    e = o.max(eta, 1.0)
     a = o.let("a", alpha(o, o.clamp(roughness, 0.0, 1.0)))
-    K = o.let("K", e_out * (0.5 + 0.5 * a * a / (a * a + ESCAPE_TRAP)))
+    # (alpha / tan(theta_c / 2))^n
+    z = o.let("z", o.pow(a * e * (1.0 + o.sqrt(o.max(1.0 - 1.0 / (e * e), 0.0))), n_k))
+    K = o.let("K", e_out * (kappa_max * z / (z + c_k)))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
-    trapped = Et * K / o.max(1.0 - Et * (r_in + e_out - K), 1e-6)
-    return tau2 * T1, tau2 * (P - T1) * again + tau * (1.0 - P) * trapped
+    trapped = o.let("trapped", Et * K / o.max(1.0 - Et * (r_in + e_out - K), 1e-6))
+    beyond = o.let("beyond", tau * (1.0 - P) * trapped)
+    again = E * (tau2 * T1 + beyond) / o.max(1.0 - E * tau2 * (P - T1), 1e-6)
+    return tau2 * T1, tau2 * (P - T1) * again + beyond
 
 
 @formula
@@ -294,7 +334,7 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
     # glossy base
     P, T1 = cone_escape(o, cos_o, e, r_b, rough_escape(o, cos_o, F, e, top_roughness))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
-    first, later = glossy_bounces(o, E, Et, tau, P, T1, e_out, r_in, r_b)
+    first, later = glossy_bounces(o, E, Et, tau, P, T1, e_out, r_in, r_b, e)
     w_lobe = o.let("w_lobe", first + later)
     # diffuse base
     w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - Et * r_in, 1e-6))
@@ -302,19 +342,20 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
 
 
 @formula
-def trapped_share(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT, albedo: COLOR) -> COLOR:
+def trapped_share(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT, albedo: COLOR,
+                  trapped_albedo: COLOR) -> COLOR:
     """Share of a glossy base's light under a coat of relative IOR eta that leaves only after further
     bounces on the base -- returned by the coat's Fresnel inside the cone or trapped by total internal
     reflection beyond it: glossy_bounces' later over all of it, without absorption (tau = 1, and
     diffuse_exchange's e_out is then the hemispherical transmittance from inside, (1 - F_avg) / eta^2,
-    r_in = 1 - e_out). Each further bounce spreads the light by the base's slopes once more, so it leaves
-    in a wider lobe around the same mirror direction (trapped_alpha) where coating_weight's total puts
-    all of it in the first lobe. The coat is taken as smooth (the conductor does not know its roughness).
-    0 at eta = 1."""
+    r_in = 1 - e_out), with the base's albedos for returned and trapped light (conductor_albedos). Each further
+    bounce spreads the light by the base's slopes once more, so it leaves in a wider lobe around the same mirror
+    direction (trapped_alpha) where coating_weight's total puts all of it in the first lobe. The coat is taken
+    as smooth (the conductor does not know its roughness). 0 at eta = 1."""
     e = o.let("e", o.max(eta, 1.0))
     P, T1 = cone_escape(o, cos_o, e, roughness, 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
     e_out = o.let("e_out", (1.0 - fresnel_average(o, e)) / (e * e))
-    first, later = glossy_bounces(o, albedo, albedo, 1.0, P, T1, e_out, 1.0 - e_out, roughness)
+    first, later = glossy_bounces(o, albedo, trapped_albedo, 1.0, P, T1, e_out, 1.0 - e_out, roughness, e)
     return later / o.max(first + later, 1e-6)
 
 
@@ -570,14 +611,25 @@ def conductor_fresnel_averages(o, n: COLOR, k: COLOR, mu_c: FLOAT) -> (COLOR, CO
 
 
 @formula(outputs=("returned", "trapped"))
+def conductor_albedos(o, n: COLOR, k: COLOR, eta: FLOAT) -> (COLOR, COLOR):
+    """A conductor's albedos (complex IOR n + ik relative to the coat above it) under a coat of relative IOR eta:
+    its Fresnel averaged over the hemisphere, for the light the coat's Fresnel returns, and over the directions
+    beyond the escape cone (mu < mu_c = sqrt(1 - 1 / eta^2)), for the light it traps."""
+    e = o.max(eta, 1.0)
+    mu_c = o.let("mu_c", o.sqrt(o.max(1.0 - 1.0 / (e * e), 0.0)))
+    cone, beyond = conductor_fresnel_averages(o, n, k, mu_c)
+    return o.mix(cone, beyond, mu_c * mu_c), beyond
+
+
+@formula(outputs=("returned", "trapped"))
 def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, surface_ior: FLOAT,
                  ior: FLOAT) -> (COLOR, COLOR):
     """The albedos a coat of absolute IOR ``ior`` (under air) sees its base with in the inter-reflections
     (coating_weight's E): for the light the coat's Fresnel returns, and for the light it traps by total
     internal reflection, which meets the base beyond the escape cone (mu < mu_c = sqrt(1 - 1 / ior^2)
     inside).
-      A conductor (conductor_n > 0: its complex IOR in vacuum): the average of its Fresnel relative to the
-      coat over the hemisphere and over the directions beyond the cone, times its tint (recovered from
+      A conductor (conductor_n > 0: its complex IOR in vacuum): conductor_albedos relative to the coat, the
+      average of its Fresnel over the hemisphere and beyond the cone, times its tint (recovered from
       the albedo in air, tint F0). A metal under a dense coat reflects less near the normal and more,
       and whiter, toward grazing (gold's blue under IOR 1.5: F0 0.28, 0.35 over the hemisphere, 0.41
       beyond the cone).
@@ -590,9 +642,7 @@ def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, surfa
     k_rel = o.let("k_rel", conductor_k / o.max(ior, 1e-4))
     tint = o.clamp(albedo / o.max(conductor_albedo(o, conductor_n, conductor_k, o.color(1.0)), 1e-6), 0.0, 1.0)
     e = o.max(ior, 1.0)
-    mu_c = o.sqrt(o.max(1.0 - 1.0 / (e * e), 0.0))
-    cone, beyond = conductor_fresnel_averages(o, n_rel, k_rel, mu_c)
-    hemisphere = o.mix(cone, beyond, mu_c * mu_c)
+    hemisphere, beyond = conductor_albedos(o, n_rel, k_rel, e)
     eta = o.let("eta_s", relative_ior(o, o.max(surface_ior, 1.0), e))
     f_avg = o.let("f_avg", fresnel_average(o, eta))
     leave = o.let("leave", (1.0 - f_avg) / (eta * eta))
