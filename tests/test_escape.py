@@ -45,8 +45,7 @@ def test_02_escape_limits():
 
 def _weight(cos_o, eta, roughness, albedo):
     fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(cos_o), eta=np.float64(eta))
-    w = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, cos_mirror=np.float64(cos_o),
-                 eta=np.float64(eta),
+    w = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, eta=np.float64(eta),
                  absorption_color=np.ones(3), absorption_radius=np.float64(1.0), thickness=np.float64(0.0),
                  base_roughness=np.float64(roughness), base_albedo=albedo, trapped_albedo=albedo,
                  top_roughness=np.float64(0.0))

@@ -160,23 +160,3 @@ def test_a_layers_albedo_seen_from_inside_its_top():
         for color, thickness in (((0, 0, 0), 0.0), ((1, 1, 1), 10.0), ((0.2, 0.5, 0.9), 1e6)):
             a = layer(mix=mix, color=color, thickness=thickness, top_albedo=np.ones(3))
             assert np.isfinite(a).all() and (a >= 0).all() and (a <= 1).all(), (mix, color, thickness, a)
-
-
-def test_a_bumped_base_is_seen_through_the_coat_at_its_mirror_direction():
-    """mirror_view: with the Normal input unconnected, the view cosine itself; with it equal to the surface's, the
-    same (to rounding); a base normal bisecting the refracted view ray and the coat's normal mirrors it straight up
-    (seen as at normal view); one tilted so far that the mirror direction is beyond the escape cone, 0."""
-    n, eta = np.array([0.0, 0.0, 1.0]), 1.5
-    for c in (1.0, 0.7, 0.2):
-        incoming = np.array([np.sqrt(1 - c * c), 0.0, c])
-        assert evaluate(F.mirror_view, incoming=incoming, geometric_normal=n, normal_input=np.zeros(3), eta=eta) == c
-        same = evaluate(F.mirror_view, incoming=incoming, geometric_normal=n, normal_input=n, eta=eta)
-        assert abs(same - c) < 1e-9
-        ct = np.sqrt(1 - (1 - c * c) / eta**2)
-        t = (c / eta - ct) * n - incoming / eta  # the refracted view ray, downward
-        bisector = (n - t) / np.linalg.norm(n - t)
-        up = evaluate(F.mirror_view, incoming=incoming, geometric_normal=n, normal_input=bisector, eta=eta)
-        assert abs(up - 1.0) < 1e-9, up
-    tilted = np.array([-0.5, 0.0, 0.866])  # tilted 30 degrees, seen at normal view: the mirror direction 60 inside
-    assert evaluate(F.mirror_view, incoming=np.array([0.0, 0.0, 1.0]), geometric_normal=n, normal_input=tilted,
-                    eta=eta) == 0.0

@@ -50,7 +50,6 @@ IOR_EDGES = (1.0, 1.0 + 1e-6, 1.001, 3.0)
 DOMAINS = {
     "cos_i": lambda n: _with((0.0, 1.0, 1e-4, 0.5), n, 0.0, 1.0),
     "cos_o": lambda n: _with((0.0, 1.0, 1e-4, 0.05), n, 0.0, 1.0),
-    "cos_mirror": lambda n: _with((0.0, 1.0, 1e-4, 0.05), n, 0.0, 1.0),
     "fresnel_o": lambda n: _with((0.0, 1.0, 0.04), n, 0.0, 1.0),
     "eta": lambda n: _with(IOR_EDGES + (0.7,), n, 1.0, 3.0),
     "view_eta": lambda n: _with(IOR_EDGES, n, 1.0, 3.0),
@@ -124,7 +123,6 @@ DOMAINS = {
     "extinction": lambda n: _colors(n, 0.0, 8.0),
     "normal_input": lambda n: _unit_vectors(n, zero=True),
     "geometric_normal": lambda n: _unit_vectors(n),
-    "incoming": lambda n: _unit_vectors(n),
     "base_normal": lambda n: _unit_vectors(n),
     "above_normal": lambda n: _unit_vectors(n, zero=True),
     "top_normal": lambda n: _unit_vectors(n, zero=True),

@@ -219,8 +219,7 @@ def model_weight(cos_o, eta, roughness, metal):
     E, Et = evaluate(F.albedo_under, albedo=evaluate(F.conductor_albedo, n=n, k=k, tint=np.ones(3)),
                      conductor_n=n, conductor_k=k, surface_ior=1.0, ior=eta)
     fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(cos_o), eta=np.float64(eta))
-    w = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, cos_mirror=np.float64(cos_o),
-                 eta=np.float64(eta),
+    w = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, eta=np.float64(eta),
                  absorption_color=np.ones(3), absorption_radius=np.float64(1.0), thickness=np.float64(0.0),
                  base_roughness=np.float64(roughness), base_albedo=E, trapped_albedo=Et, top_roughness=np.float64(0.0))
     return np.asarray(w), float(fo)

@@ -544,8 +544,7 @@ def _build_layer(tree, kind="layer"):
         cos_o = cos_view(b, ng, incoming, -700, y - 300)
         eta = b.formula(F.coat_eta, [top.outputs["ior"], s["outside_ior"]], -900, y - 500)
         fresnel = fresnel_view(b, eta, None, -700, y - 500)
-        mirror = b.formula(F.mirror_view, [incoming, ng, base.outputs["normal"], eta], -700, y - 650)
-        weight = b.formula(F.base_weight, [cos_o, fresnel, mirror, coating, mix, top.outputs["ior"], s["outside_ior"],
+        weight = b.formula(F.base_weight, [cos_o, fresnel, coating, mix, top.outputs["ior"], s["outside_ior"],
                                            top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness,
                                            base.outputs["roughness"], floor, base.outputs["is_diffuse"],
                                            albedo, trapped_albedo, top.outputs["roughness"]], -400, y - 300,

@@ -283,9 +283,8 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 //                internal reflection, which meets the base beyond the escape cone).
 // tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
 // diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
-// the native implementation, one node where the formula takes twenty). cos_mirror: the view a flat base would be
-// seen at to reflect where this one does (mirror_view; cos_o for a flat base, then fresnel_o serves it too).
-color lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, color trapped_albedo, float top_roughness)
+// the native implementation, one node where the formula takes twenty).
+color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, color trapped_albedo, float top_roughness)
 {
     float e = max(eta, 1.0);
     float r_b = clamp(base_roughness, 0.0, 1.0);
@@ -295,10 +294,10 @@ color lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float 
     color e_out_10;
     color r_in_11;
     lama_diffuse_exchange(e, absorption_color, x, e_out_10, r_in_11);
-    float F = clamp((abs(cos_mirror - cos_o) < 1e-07) ? fresnel_o : lama_fresnel_dielectric(cos_mirror, e), 0.0, 1.0);
+    float F = clamp(fresnel_o, 0.0, 1.0);
     float inside_12;
     float direct_13;
-    lama_cone_escape(cos_mirror, e, r_b, lama_rough_escape(cos_mirror, F, e, top_roughness), inside_12, direct_13);
+    lama_cone_escape(cos_o, e, r_b, lama_rough_escape(cos_o, F, e, top_roughness), inside_12, direct_13);
     color Et = clamp(trapped_albedo, 0.0, 1.0);
     color first_14;
     color later_15;
@@ -404,33 +403,12 @@ float lama_coat_eta(float top_ior, float outside_ior)
     return max(top_ior / max(outside_ior, 0.0001), 1.0);
 }
 
-// A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0)).
-vector lama_shading_normal(vector normal_input, vector geometric_normal)
-{
-    return (length(normal_input) > 1e-06) ? normalize(normal_input) : geometric_normal;
-}
-
-// The outside view cosine at which a flat base under a smooth coat of relative IOR eta would reflect the refracted
-// view where this base, of its own normal (its Normal input, a bump), does: the coat's escape cone stays around the
-// coat's normal, the base's lobe goes around the mirror of the refracted view ray about the base's normal. A base
-// tilted toward the view sends its lobe nearer the cone's edge or beyond it (total internal reflection: the view
-// cosine 0, the lobe half out). The view cosine itself when the Normal input is not connected.
-float lama_mirror_view(vector incoming, vector geometric_normal, vector normal_input, float eta)
-{
-    vector n = normalize(geometric_normal);
-    float c = clamp(dot(n, incoming), 0.0, 1.0);
-    float e = max(eta, 1.0);
-    vector nb = lama_shading_normal(normal_input, n);
-    vector t = (((c / e) - lama_refracted_cos(c, e)) * n) - (incoming * (1.0 / e));
-    return (length(normal_input) > 1e-06) ? sqrt(max(1.0 - ((e * e) * (1.0 - (clamp(dot(t - ((2.0 * dot(t, nb)) * nb), n), 0.0, 1.0) * clamp(dot(t - ((2.0 * dot(t, nb)) * nb), n), 0.0, 1.0)))), 0.0)) : c;
-}
-
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
 // roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
 // topMix = 0 gives exactly the base. fresnel_o = F(cos_o, coat_eta).
-color lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness)
+color lama_base_weight(float cos_o, float fresnel_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness)
 {
-    return mix(color(1.0), lama_coating_weight(cos_o, fresnel_o, cos_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
+    return mix(color(1.0), lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
 }
 
 // Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
@@ -453,6 +431,12 @@ color lama_layer_albedo(float top_mix, float top_ior, color top_albedo, color ba
     color r_in_21;
     lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_20, r_in_21);
     return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_20) * e_out_20, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
+}
+
+// A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0)).
+vector lama_shading_normal(vector normal_input, vector geometric_normal)
+{
+    return (length(normal_input) > 1e-06) ? normalize(normal_input) : geometric_normal;
 }
 
 // Lobe widening seen through a coat of relative IOR view_eta: near the normal Snell's law scales

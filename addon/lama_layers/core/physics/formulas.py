@@ -311,9 +311,9 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
 
 
 @formula
-def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, eta: FLOAT, absorption_color: COLOR,
-                   absorption_radius: FLOAT, thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR,
-                   trapped_albedo: COLOR, top_roughness: FLOAT) -> COLOR:
+def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
+                   thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR, trapped_albedo: COLOR,
+                   top_roughness: FLOAT) -> COLOR:
     """Weight of the base under a coat beyond the view-side Fresnel that the top's layering
     already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
     base reflects first (its albedo E is the closure's own).
@@ -326,8 +326,7 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, eta: FL
                    internal reflection, which meets the base beyond the escape cone).
     tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
     diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
-    the native implementation, one node where the formula takes twenty). cos_mirror: the view a flat base would be
-    seen at to reflect where this one does (mirror_view; cos_o for a flat base, then fresnel_o serves it too)."""
+    the native implementation, one node where the formula takes twenty)."""
     e = o.let("e", o.max(eta, 1.0))
     r_b = o.let("r_b", o.clamp(base_roughness, 0.0, 1.0))
     x = o.let("x", o.max(thickness, 0.0) / o.max(absorption_radius, 1e-6))
@@ -336,10 +335,9 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, eta: FL
     path = o.pow(o.clamp(absorption_color, 0.0, 1.0), x / refracted_cos(o, cos_o, e))
     tau = o.let("tau", o.select(o.gt(x, 0.0), path, o.color(1.0)))
     e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
-    # glossy base: its lobe around the mirror direction of its own normal (mirror_view), the coat's cone around its own
-    flat = o.lt(o.abs(cos_mirror - cos_o), 1e-7)
-    F = o.let("F", o.clamp(o.select(flat, fresnel_o, fresnel_dielectric(o, cos_mirror, e)), 0.0, 1.0))
-    P, T1 = cone_escape(o, cos_mirror, e, r_b, rough_escape(o, cos_mirror, F, e, top_roughness))
+    # glossy base
+    F = o.let("F", o.clamp(fresnel_o, 0.0, 1.0))
+    P, T1 = cone_escape(o, cos_o, e, r_b, rough_escape(o, cos_o, F, e, top_roughness))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
     first, later = glossy_bounces(o, E, Et, tau, P, T1, e_out, r_in, r_b, e)
     w_lobe = o.let("w_lobe", first + later)
@@ -462,34 +460,16 @@ def coat_eta(o, top_ior: FLOAT, outside_ior: FLOAT) -> FLOAT:
 
 
 @formula
-def mirror_view(o, incoming: VECTOR, geometric_normal: VECTOR, normal_input: VECTOR, eta: FLOAT) -> FLOAT:
-    """The outside view cosine at which a flat base under a smooth coat of relative IOR eta would reflect the refracted
-    view where this base, of its own normal (its Normal input, a bump), does: the coat's escape cone stays around the
-    coat's normal, the base's lobe goes around the mirror of the refracted view ray about the base's normal. A base
-    tilted toward the view sends its lobe nearer the cone's edge or beyond it (total internal reflection: the view
-    cosine 0, the lobe half out). The view cosine itself when the Normal input is not connected."""
-    n = o.let("n", o.normalize(geometric_normal))
-    c = o.let("c", o.clamp(o.dot(n, incoming), 0.0, 1.0))
-    e = o.let("e", o.max(eta, 1.0))
-    nb = o.let("nb", shading_normal(o, normal_input, n))
-    t = o.let("t", (c / e - refracted_cos(o, c, e)) * n - incoming * (1.0 / e))  # the refracted view ray, downward
-    r = t - (2.0 * o.dot(t, nb)) * nb
-    cm = o.clamp(o.dot(r, n), 0.0, 1.0)
-    outside = 1.0 - e * e * (1.0 - cm * cm)
-    return o.select(o.gt(o.length(normal_input), 1e-6), o.sqrt(o.max(outside, 0.0)), c)
-
-
-@formula
-def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, coating: FLOAT, top_mix: FLOAT, top_ior: FLOAT,
-                outside_ior: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT,
-                base_roughness: FLOAT, base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR,
-                trapped_albedo: COLOR, top_roughness: FLOAT) -> COLOR:
+def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, coating: FLOAT, top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT,
+                absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT, base_roughness: FLOAT,
+                base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR, trapped_albedo: COLOR,
+                top_roughness: FLOAT) -> COLOR:
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
     roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
     topMix = 0 gives exactly the base. fresnel_o = F(cos_o, coat_eta)."""
     r_b = o.max(o.max(base_roughness, base_floor), base_is_diffuse)
-    w = coating_weight(o, cos_o, fresnel_o, cos_mirror, coat_eta(o, top_ior, outside_ior), absorption_color,
-                       absorption_radius, thickness, r_b, base_albedo, trapped_albedo, top_roughness)
+    w = coating_weight(o, cos_o, fresnel_o, coat_eta(o, top_ior, outside_ior), absorption_color, absorption_radius,
+                       thickness, r_b, base_albedo, trapped_albedo, top_roughness)
     m = o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0)
     return o.mix(o.color(1.0), w, m)
 
