@@ -12,12 +12,14 @@ cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Ble
 |error| over slabs x 6 views x RGB):
 
     backend mode            all              views 0-75       coats of roughness 0
-    osl     ROUGH_COATING   0.0194 / 0.1290  0.0170 / 0.1109  0.0015 / 0.0087
-    osl     SMOOTH_COATING  0.0222 / 0.1677  0.0204 / 0.1677  0.0015 / 0.0087
-    native  ROUGH_COATING   0.0209 / 0.1357  0.0181 / 0.0931  0.0020 / 0.0097
-    native  SMOOTH_COATING  0.0258 / 0.1680  0.0242 / 0.1680  0.0020 / 0.0097
+    osl     ROUGH_COATING   0.0168 / 0.1108  0.0151 / 0.0949  0.0015 / 0.0088
+    osl     SMOOTH_COATING  0.0195 / 0.1673  0.0184 / 0.1673  0.0015 / 0.0088
+    native  ROUGH_COATING   0.0187 / 0.1145  0.0159 / 0.0743  0.0020 / 0.0097
+    native  SMOOTH_COATING  0.0233 / 0.1677  0.0216 / 0.1677  0.0020 / 0.0097
 
-(at 4d84ca7, the lobe energy: a metal's lobes drawn wider than the metal no longer darken as a rougher one.
+(at 5e02dd1, the escape model rebuilt: docs/NOTES.md. Before it, at 4d84ca7: OSL Rough 0.0194 / 0.1290 (0.0170 /
+0.1109 at 0-75), Smooth 0.0222 / 0.1677, native Rough 0.0209 / 0.1357 (0.0181 / 0.0931), Smooth 0.0258 / 0.1680.
+At 4d84ca7, the lobe energy: a metal's lobes drawn wider than the metal no longer darken as a rougher one.
 That raised this subset's levels, which is mostly rough gold, while the full grid's Rough Coating improved
 (OSL 0.0140 -> 0.0134, native 0.0183 -> 0.0152): the darkening had offset the escape model's excess on rough
 gold at 35-75 deg (docs/NOTES.md). At 06e1c67, the rough coat's escape: OSL Rough 0.0188 / 0.1289, Smooth
@@ -32,10 +34,11 @@ The full grid (150 slabs, 32 spp) after them: OSL Rough Coating 0.0153 / 0.1696,
 native Rough 0.0179 / 0.1757, Smooth 0.0372 / 0.3722; with the rough coat's escape (rough_escape): OSL
 Rough 0.0140 / 0.1614, Smooth 0.0200 / 0.2130, native Rough 0.0183 / 0.1689, Smooth 0.0250 / 0.2215; with
 the lobe energy: OSL Rough 0.0134 / 0.1616, Smooth 0.0204 / 0.2130, native Rough 0.0152 / 0.1699, Smooth
-0.0260 / 0.2215 (docs/albedo_check.md). What is left: metals under rough, tinted, low-IOR coats at 65-85 deg, the escape
-fit's view dependence under dense coats, and Smooth Coating under rough coats (it does not roughen the
-base, by definition). Bare bases with an exact
-answer (Lambert, smooth gold, smooth glass) agree with the reference to 1e-3 at every view, 85 included:
+0.0260 / 0.2215; with the escape model rebuilt: OSL Rough 0.0129 / 0.1666, Smooth 0.0195 / 0.2126, native Rough
+0.0143 / 0.1714, Smooth 0.0245 / 0.2215 (docs/albedo_check.md). What is left: metals under rough, tinted,
+low-IOR coats at 65-85 deg and under 0.6-rough dense coats, the escape share at oblique views under dense
+coats, and Smooth Coating under rough coats (it does not roughen the base, by definition). Bare bases with an
+exact answer (Lambert, smooth gold, smooth glass) agree with the reference to 1e-3 at every view, 85 included:
 the probe and its reading are exact; the errors are the layering's (and, for rough bases, up to 0.03 at
 85 deg, Cycles' own multiple-scattering GGX closures).
 """
@@ -72,20 +75,20 @@ SUBSET = (
 # whichever is larger (renders are deterministic for a seed; the margin is for other Blender builds).
 # Lower the numbers when the physics improves.
 MEASURED = {
-    ("osl", "ROUGH_COATING"): (0.0194, 0.1290),
-    ("osl", "SMOOTH_COATING"): (0.0222, 0.1677),
-    ("native", "ROUGH_COATING"): (0.0209, 0.1357),
-    ("native", "SMOOTH_COATING"): (0.0258, 0.1680),
+    ("osl", "ROUGH_COATING"): (0.0168, 0.1108),
+    ("osl", "SMOOTH_COATING"): (0.0195, 0.1673),
+    ("native", "ROUGH_COATING"): (0.0187, 0.1145),
+    ("native", "SMOOTH_COATING"): (0.0233, 0.1677),
 }
 MEASURED_0_75 = {
-    ("osl", "ROUGH_COATING"): (0.0170, 0.1109),
-    ("osl", "SMOOTH_COATING"): (0.0204, 0.1677),
-    ("native", "ROUGH_COATING"): (0.0181, 0.0931),
-    ("native", "SMOOTH_COATING"): (0.0242, 0.1680),
+    ("osl", "ROUGH_COATING"): (0.0151, 0.0949),
+    ("osl", "SMOOTH_COATING"): (0.0184, 0.1673),
+    ("native", "ROUGH_COATING"): (0.0159, 0.0743),
+    ("native", "SMOOTH_COATING"): (0.0216, 0.1677),
 }
 # Coats of roughness 0 (both modes are the same there): within the issue's targets on this subset (not on
 # the full grid: max 0.084, rough copper and gold under smooth coats at 65-85 deg).
-MEASURED_SMOOTH_COATS = {"osl": (0.0015, 0.0087), "native": (0.0020, 0.0097)}
+MEASURED_SMOOTH_COATS = {"osl": (0.0015, 0.0088), "native": (0.0020, 0.0097)}
 # A bare base with an exact answer against the table, measured at 16 spp: 5e-4 (Lambert, at 0 deg: noise), 3e-4
 # (smooth gold, 85 deg), 6e-4 (smooth glass, 85 deg: the quadratic's residue where Fresnel bends fastest).
 BARE_EXACT = 2e-3
