@@ -68,8 +68,8 @@ METAL_COS = (1.0, 0.866, 0.643, 0.342, 0.174)
 METAL_PATHS = 8000
 # Errors count as much of an image as they cover: each view's share of a sphere seen orthographically (the band of
 # the disc between the views' midpoints, sin^2 theta).
-_EDGES = np.radians(np.r_[0.0, 0.5 * (np.degrees(np.arccos(METAL_COS[1:])) + np.degrees(np.arccos(METAL_COS[:-1]))),
-                          90.0])
+_THETA = np.degrees(np.arccos(METAL_COS))
+_EDGES = np.radians(np.r_[0.0, 0.5 * (_THETA[1:] + _THETA[:-1]), 90.0])
 METAL_WEIGHTS = np.diff(np.sin(_EDGES) ** 2)
 
 

@@ -248,7 +248,7 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 // Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape).
 // The share 1 - P beyond the cone is totally reflected and goes on bouncing on the base, each bounce turning it
 // by the base's slopes, until it scatters into the cone: escape K = kappa e_out per bounce,
-// kappa = kappa_max s / (s + c_k), s = (alpha / tan(theta_c / 2))^2 (ESCAPE_TRAP = (kappa_max, c_k)): a smooth
+// kappa = kappa_max z / (z + c_k), z = (alpha / tan(theta_c / 2))^n (ESCAPE_TRAP = (kappa_max, c_k, n)): a smooth
 // base's trapped light is far beyond the edge for its slopes and stays trapped longer; and
 //     trapped = E' K / (1 - E' (r_in + e_out - K)),
 // E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under). The in-cone rest

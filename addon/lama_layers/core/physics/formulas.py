@@ -148,7 +148,8 @@ def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR
 
 # Escape of a glossy lobe through the coat: lab/lama_lab/escape.py fits ESCAPE_FIT (alpha's scale s, the masking
 # constants c and u, the near-mirror exponent m) to a numerical integration of GGX reflection under a smooth
-# interface, and ESCAPE_TRAP (kappa_max, c_k) to its random walk through the coat; tests/test_escape.py checks both.
+# interface (tests/test_escape.py checks it is current); lab/lama_lab/escape_chain.py fits ESCAPE_TRAP (kappa_max,
+# c_k, n: the trapped light's escape rate) to the random walk through the layer (tests/test_escape_chain.py).
 ESCAPE_FIT = (0.9961, 2.515, 2.1121, 2.1373)
 ESCAPE_TRAP = (0.9322, 0.5156, 0.7622)
 
@@ -284,7 +285,7 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape).
     The share 1 - P beyond the cone is totally reflected and goes on bouncing on the base, each bounce turning it
     by the base's slopes, until it scatters into the cone: escape K = kappa e_out per bounce,
-    kappa = kappa_max s / (s + c_k), s = (alpha / tan(theta_c / 2))^2 (ESCAPE_TRAP = (kappa_max, c_k)): a smooth
+    kappa = kappa_max z / (z + c_k), z = (alpha / tan(theta_c / 2))^n (ESCAPE_TRAP = (kappa_max, c_k, n)): a smooth
     base's trapped light is far beyond the edge for its slopes and stays trapped longer; and
         trapped = E' K / (1 - E' (r_in + e_out - K)),
     E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under). The in-cone rest
