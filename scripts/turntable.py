@@ -239,8 +239,20 @@ def check_out(path):
         raise plan.InputError(f"--out {path}: cannot be created ({parent} is not a writable folder)")
 
 
+_TERMINATED = []
+
+
 def _on_signal(signum, _frame):
+    _TERMINATED.append(signum)
     raise Terminated(signum)
+
+
+def _log(line):
+    """Print a progress line; stop if a SIGTERM came while Blender was running a handler (bpy prints an exception
+    raised there and goes on, so the signal's Terminated can be swallowed: the next line raises it again)."""
+    print(line, flush=True)
+    if _TERMINATED:
+        raise Terminated(_TERMINATED[0])
 
 
 def main(argv=None):
@@ -287,7 +299,9 @@ def _run(args, settings, jobs):
         import lama_layers
 
         lama_layers.register()
-        summary = lookdev.run(jobs, args.out, settings, log=lambda line: print(line, flush=True))
+        summary = lookdev.run(jobs, args.out, settings, log=_log)
+        if _TERMINATED:
+            raise Terminated(_TERMINATED[0])
     except (SpecError, plan.InputError) as e:
         print(f"turntable: error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
