@@ -43,21 +43,12 @@ def test_02_escape_limits():
     assert all(0.0 <= p <= 1.0 and 0.0 <= x <= 1.0 for p, x in grid), grid
 
 
-def _weight(cos_o, eta, roughness, albedo):
-    fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(cos_o), eta=np.float64(eta))
-    w = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, eta=np.float64(eta),
-                 absorption_color=np.ones(3), absorption_radius=np.float64(1.0), thickness=np.float64(0.0),
-                 base_roughness=np.float64(roughness), base_albedo=albedo, trapped_albedo=albedo,
-                 top_roughness=np.float64(0.0))
-    return np.asarray(w), float(fo)
-
-
 def test_03_mirror_base_is_the_exact_series():
     """x = 1 (roughness 0): the weight is tau^2 (1 - F) / (1 - E tau^2 F), the smooth coat's series."""
     for eta in (1.1, 1.5, 3.0):
         for c in (1.0, 0.5, 0.1):
             e = np.array([0.9, 0.5, 0.1])
-            w, f = _weight(c, eta, 0.0, e)
+            w, f = escape.model_weight(c, eta, 0.0, albedo=e)
             np.testing.assert_allclose(w, (1 - f) / (1 - e * f), rtol=1e-6)
 
 

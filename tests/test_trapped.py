@@ -1,5 +1,5 @@
-"""The light a coat traps over a glossy base: formulas.trapped_share and trapped_alpha against the random
-walk split by base visits (lab/lama_lab/trapped.py)."""
+"""The light a coat traps over a glossy base: the share the layer hands its base (formulas.base_weight) and
+trapped_alpha against the random walk split by base visits (lab/lama_lab/trapped.py)."""
 
 import numpy as np
 import pytest
@@ -7,6 +7,7 @@ import pytest
 from lama_lab import stochastic as st
 from lama_lab import trapped
 from lama_layers.core.physics import formulas as F
+from lama_layers.core.physics import reference as R
 from lama_layers.core.physics.ops import evaluate
 
 pytestmark = pytest.mark.unit
@@ -46,20 +47,31 @@ def test_03_later_lobe_is_twice_as_wide(eta, roughness, view):
 
 
 def test_04_limits():
-    """No coat, no trapped light; a mirror's later lobe is a mirror; the share is a share; the wide lobe
+    """No coat (IOR 1, or no coverage, or Fresnel Blend), no trapped light; the share is a share; the wide lobe
     never passes alpha 1."""
     gold = np.array([0.9, 0.7, 0.35])
-    for c in (1.0, 0.5, 1e-4):
-        f = evaluate(F.fresnel_dielectric, cos_i=c, eta=1.0)
-        np.testing.assert_array_equal(evaluate(F.trapped_share, cos_o=c, fresnel_o=f, eta=1.0, roughness=0.4,
-                                               albedo=gold, trapped_albedo=gold), 0.0)
+    c = np.array([1.0, 0.5, 1e-4])
+    for mode in ("ROUGH_COATING", "SMOOTH_COATING"):
+        np.testing.assert_array_equal(R.trapped_share(mode, c, top_ior=1.0, base_roughness=0.4, base_albedo=gold), 0.0)
+        np.testing.assert_array_equal(R.trapped_share(mode, c, top_ior=2.0, top_mix=0.0, base_roughness=0.4,
+                                                      base_albedo=gold), 0.0)
+    np.testing.assert_array_equal(R.trapped_share("FRESNEL_BLEND", c, top_ior=2.0, base_roughness=0.4,
+                                                  base_albedo=gold), 0.0)
+    cs = np.linspace(0.0, 1.0, 11)
     for eta in (1.0001, 1.5, 3.0):
         for r in (0.0, 0.3, 1.0):
             for E in (np.zeros(3), gold, np.ones(3)):
-                f = evaluate(F.fresnel_dielectric, cos_i=0.3, eta=eta)
-                s = evaluate(F.trapped_share, cos_o=0.3, fresnel_o=f, eta=eta, roughness=r, albedo=E,
-                             trapped_albedo=np.sqrt(E))
-                assert np.all((s >= 0) & (s <= 1)) and np.all(np.isfinite(s)), (eta, r, E, s)
+                for mix in (0.3, 1.0):
+                    s = R.trapped_share("ROUGH_COATING", cs, top_ior=eta, top_mix=mix, base_roughness=r,
+                                        base_albedo=E, trapped_albedo=np.sqrt(E), absorption_color=(0.5, 0.8, 1.0),
+                                        top_thickness=0.5, top_roughness=0.3)
+                    assert np.all((s >= 0) & (s <= 1)) and np.all(np.isfinite(s)), (eta, r, E, s)
+    # more of a darker base's light is lost before it can leave late; under partial coverage the share falls
+    s = R.trapped_share("SMOOTH_COATING", np.array([0.5]), top_ior=2.0, base_roughness=0.3, base_albedo=gold)
+    assert np.all(np.diff(s[0]) < 0), s  # gold: red > green > blue
+    half = R.trapped_share("SMOOTH_COATING", np.array([0.5]), top_ior=2.0, top_mix=0.5, base_roughness=0.3,
+                           base_albedo=gold)
+    assert np.all(half < s) and np.all(half > 0), (half, s)
     assert evaluate(F.trapped_alpha, seen_alpha=0.0) == 0.0
     assert evaluate(F.trapped_alpha, seen_alpha=1.0) <= 1.0
     a = np.linspace(0.0, 1.0, 101)

@@ -213,15 +213,20 @@ def weight_walk(paths=4000, cases=WEIGHT_CASES):
     return out
 
 
-def model_weight(cos_o, eta, roughness, metal):
-    """coating_weight for a smooth clear coat over the metal, with the albedos the layer gives it (albedo_under)."""
-    n, k = (np.array(v) for v in presets.conductor(metal))
-    E, Et = evaluate(F.albedo_under, albedo=evaluate(F.conductor_albedo, n=n, k=k, tint=np.ones(3)),
-                     conductor_n=n, conductor_k=k, surface_ior=1.0, ior=eta)
+def model_weight(cos_o, eta, roughness, metal=None, albedo=None):
+    """coating_weight for a smooth clear coat over the metal, with the albedos the layer gives it (albedo_under),
+    or over a base of this albedo (for returned and trapped light alike); and the view's Fresnel F."""
+    if albedo is None:
+        n, k = (np.array(v) for v in presets.conductor(metal))
+        E, Et = evaluate(F.albedo_under, albedo=evaluate(F.conductor_albedo, n=n, k=k, tint=np.ones(3)),
+                         conductor_n=n, conductor_k=k, surface_ior=1.0, ior=eta)
+    else:
+        E = Et = np.asarray(albedo, float)
     fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(cos_o), eta=np.float64(eta))
-    w = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, eta=np.float64(eta),
-                 absorption_color=np.ones(3), absorption_radius=np.float64(1.0), thickness=np.float64(0.0),
-                 base_roughness=np.float64(roughness), base_albedo=E, trapped_albedo=Et, top_roughness=np.float64(0.0))
+    w, _share = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, eta=np.float64(eta),
+                         absorption_color=np.ones(3), absorption_radius=np.float64(1.0), thickness=np.float64(0.0),
+                         base_roughness=np.float64(roughness), base_albedo=E, trapped_albedo=Et,
+                         top_roughness=np.float64(0.0))
     return np.asarray(w), float(fo)
 
 

@@ -5,8 +5,9 @@ leaves only after further bounces on the base -- returned by the coat's Fresnel,
 internal reflection -- does not leave in the first lobe. The walk (``stochastic.brdf_cos`` with
 ``split_base``) shows it leaves in a lobe around the same mirror direction, about twice as wide
 (each further visit spreads it by the base's slopes once more). This module measures both lobes' GGX
-alpha and the share of light in the later one, against ``formulas.trapped_alpha`` and
-``formulas.trapped_share``; ``tests/test_trapped.py`` checks them on a few points.
+alpha and the share of light in the later one, against ``formulas.trapped_alpha`` and the share the
+layer hands its base (``formulas.base_weight``'s second output); ``tests/test_trapped.py`` checks them on a
+few points.
 
     python -m lama_lab.trapped [--paths N]
 """
@@ -16,6 +17,7 @@ import sys
 import numpy as np
 
 from lama_layers.core.physics import formulas as F
+from lama_layers.core.physics import reference as R
 from lama_layers.core.physics.ops import evaluate
 
 from . import stochastic as st
@@ -62,12 +64,12 @@ def share(eta, roughness, theta_o, paths=3000, seed=0):
     e = st.brdf_cos(s, st.in_plane(theta_o), HEMISPHERE, paths, seed, split_base=True)
     first = (e.mean * HEMISPHERE_W[:, None]).sum(axis=0)
     later = (e.later * HEMISPHERE_W[:, None]).sum(axis=0)
-    # the albedos the conductor shader gives trapped_share: its Fresnel relative to the coat, averaged
-    returned, trapped = evaluate(F.conductor_albedos, n=np.asarray(s.base.n) / eta, k=np.asarray(s.base.k) / eta,
-                                 eta=eta)
-    c = float(np.cos(np.radians(theta_o)))
-    model = evaluate(F.trapped_share, cos_o=c, fresnel_o=evaluate(F.fresnel_dielectric, cos_i=c, eta=eta),
-                     eta=eta, roughness=roughness, albedo=returned, trapped_albedo=trapped)
+    # the albedos the layer sees the conductor with: its Fresnel relative to the coat, averaged (albedo_under)
+    n, k = np.asarray(s.base.n), np.asarray(s.base.k)
+    returned, trapped = evaluate(F.albedo_under, albedo=evaluate(F.conductor_albedo, n=n, k=k, tint=np.ones(3)),
+                                 conductor_n=n, conductor_k=k, surface_ior=1.0, ior=eta)
+    model = R.trapped_share("SMOOTH_COATING", np.cos(np.radians(theta_o)), top_ior=eta, base_roughness=roughness,
+                            base_albedo=returned, trapped_albedo=trapped)
     return later / (first + later), np.asarray(model)
 
 

@@ -440,12 +440,8 @@ def _native_conductor(b, s, params, x, y):
     color, approximate = b.formula(F.native_conductor, [cos_o, s["view_eta"], n, k, params["tint"], s["coat_tint"],
                                                         s["coated"]], x + 600, y - 350)
     # ... whose light trapped by the coat widens it (one lobe for both: formulas.native_seen_alpha)
-    rough = b.math("MAXIMUM", params["roughness"], s["roughness_floor"], x + 200, y - 650)
-    fresnel_o = fresnel_view(b, s["view_eta"], nb, x + 200, y - 800)
     albedo = b.formula(F.conductor_albedo, [n, k, (1.0, 1.0, 1.0)], x + 200, y - 950)
-    returned, trapped = b.formula(F.conductor_albedos, [n, k, s["view_eta"]], x + 200, y - 1250)
-    share = b.formula(F.trapped_share, [cos_o, fresnel_o, s["view_eta"], rough, returned, trapped], x + 400, y - 700)
-    wide_alpha = b.formula(F.native_seen_alpha, [a, share], x + 600, y - 600)
+    wide_alpha = b.formula(F.native_seen_alpha, [a, s["trapped_share"]], x + 600, y - 600)
     wide = b.math("SQRT", wide_alpha, None, x + 750, y - 600)
     # ... and keeps the metal's own energy (multi-GGX takes the colour as the lobe's Fresnel: formulas.lobe_energy)
     own = b.formula(F.alpha, [params["roughness"]], x + 400, y - 1100)
@@ -544,7 +540,7 @@ def _build_layer(tree, kind="layer"):
         cos_o = cos_view(b, ng, incoming, -700, y - 300)
         eta = b.formula(F.coat_eta, [top.outputs["ior"], s["outside_ior"]], -900, y - 500)
         fresnel = fresnel_view(b, eta, None, -700, y - 500)
-        weight = b.formula(F.base_weight, [cos_o, fresnel, coating, mix, top.outputs["ior"], s["outside_ior"],
+        weight, share = b.formula(F.base_weight, [cos_o, fresnel, coating, mix, top.outputs["ior"], s["outside_ior"],
                                            top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness,
                                            base.outputs["roughness"], floor, base.outputs["is_diffuse"],
                                            albedo, trapped_albedo, top.outputs["roughness"]], -400, y - 300,
@@ -554,12 +550,14 @@ def _build_layer(tree, kind="layer"):
         b.links.new(weight, tint.inputs[1])
         below = evaluate(b, base.outputs[child], 200, y, {
             "outside_ior": ior, "roughness_floor": floor, "view_eta": view_eta, "above_normal": above,
-            "coated": coated, "coat_tint": tint.outputs[0], "as_top": s["as_top"], "top_weight": s["top_weight"],
+            "coated": coated, "coat_tint": tint.outputs[0], "trapped_share": share, "as_top": s["as_top"],
+            "top_weight": s["top_weight"],
             "below": s["below"]}, label="base under the top")
         top_weight = b.math("MULTIPLY", mix, s["top_weight"], 400, y + 300)
         result = evaluate(b, top.outputs[child], 800, y + 200, {
             "outside_ior": s["outside_ior"], "roughness_floor": s["roughness_floor"], "view_eta": s["view_eta"],
-            "above_normal": s["above_normal"], "coated": s["coated"], "coat_tint": s["coat_tint"], "as_top": 1.0,
+            "above_normal": s["above_normal"], "coated": s["coated"], "coat_tint": s["coat_tint"],
+            "trapped_share": s["trapped_share"], "as_top": 1.0,
             "top_weight": top_weight, "below": below}, label="top, over the base")
         b.links.new(result, cout.inputs["bsdf"])
         builds[protocol.build_name(depth)] = cout.outputs[0]

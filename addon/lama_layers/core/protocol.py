@@ -30,8 +30,9 @@ Bump VERSION whenever a field is added, removed, renamed or retyped.
 
 from dataclasses import dataclass
 
-# 5: surface_ior; 4: conductor_n, conductor_k; 3: depth-indexed builds, coat_tint and coated, plain node groups
-VERSION = 5
+# 6: trapped_share; 5: surface_ior; 4: conductor_n, conductor_k;
+# 3: depth-indexed builds, coat_tint and coated, plain node groups
+VERSION = 6
 DEPTH = 8
 
 
@@ -57,6 +58,9 @@ BUILD_INPUTS = (
           "normal"),
     Field("coated", "FLOAT", 0.0, "1 under a coating (Rough or Smooth Coating) layer: the tint varies with the view."),
     Field("coat_tint", "VECTOR", (1.0, 1.0, 1.0), "Colour the coats above put on this material's lobes.", "color"),
+    Field("trapped_share", "VECTOR", (0.0, 0.0, 0.0),
+          "Share of this material's light that the coat directly above returns to it, so that it leaves after "
+          "further bounces, in a wider lobe (formulas.base_weight; a conductor draws it so).", "color"),
     Field("as_top", "FLOAT", 0.0, "1 when evaluated as the top of a layer: return the lobes seen above over `below`."),
     Field("top_weight", "FLOAT", 1.0, "Coverage of this material when evaluated as a top (the layer's topMix)."),
     Field("below", "SHADER", None, "When as_top = 1: the complete shader under this material."),

@@ -96,6 +96,14 @@ color lama_transmittance(color absorption_color, float length_over_radius)
     return (length_over_radius > 0.0) ? pow(clamp(absorption_color, 0.0, 1.0), max(length_over_radius, 0.0)) : color(1.0);
 }
 
+// Cosine of the critical angle inside a coat of relative IOR eta >= 1, mu_c = sqrt(1 - 1 / eta^2): the
+// escape cone's edge (0 at eta = 1, where the cone is the hemisphere). (eta - 1)(eta + 1) for eta^2 - 1:
+// no cancellation near eta = 1.
+float lama_critical_cos(float eta)
+{
+    return sqrt((max(eta, 1.0) - 1.0) * (max(eta, 1.0) + 1.0)) / max(eta, 1.0);
+}
+
 // Light exchanged between a diffuse base and the coat above it, all bounces, thin-layer limit
 // (Weidlich & Wilkie's assumptions; pbrt-v4's LayeredBxDF without scattering in the medium).
 // Light scattered up by the base, cosine-distributed inside the coat, leaves with
@@ -107,7 +115,7 @@ color lama_transmittance(color absorption_color, float length_over_radius)
 // which removes the sqrt(mu - mu_c) of the Fresnel transmission at the critical angle.
 void lama_diffuse_exchange(float eta, color absorption_color, float x, output color e_out_out, output color r_in_out)
 {
-    float mu_c = sqrt(max(1.0 - (1.0 / max(eta * eta, 1.0)), 0.0));
+    float mu_c = lama_critical_cos(eta);
     color t0 = lama_transmittance(absorption_color, x / 0.06943184420297371);
     color all_paths = (0.02415220341283324 * t0) * t0;
     float u0 = ((1.0 - mu_c) * 0.004820780989426014) + mu_c;
@@ -161,7 +169,7 @@ void lama_cone_edge(float cos_o, float eta, output float t_minus_out, output flo
     float e = max(eta, 1.0);
     float inv = 1.0 / e;
     float e2m1 = (e - 1.0) * (e + 1.0);
-    float mu_c = sqrt(e2m1) * inv;
+    float mu_c = lama_critical_cos(e);
     float c = clamp(cos_o, 0.0, 1.0);
     float st = sqrt((1.0 - c) * (1.0 + c)) * inv;
     float ct = sqrt(e2m1 + (c * c)) * inv;
@@ -227,7 +235,7 @@ float lama_rough_escape(float cos_o, float fresnel_o, float eta, float roughness
     float n_plus = tc + tp;
     float d_plus = 1.0 - tctp;
     float smooth = 1.0 - clamp(fresnel_o, 0.0, 1.0);
-    return (eta > 1.0001) ? (((((c2 * (e * e)) / ((e2m1 * q) * n_plus)) / sqrt(max(((a2 * (1.0 + tctp)) * (1.0 + tctp)) + (((c2 * (e * e)) / ((e2m1 * q) * n_plus)) * ((c2 * (e * e)) / ((e2m1 * q) * n_plus))), 1e-30))) + (step(1e-38, d_plus) ? n_plus / sqrt(max(((a2 * d_plus) * d_plus) + (n_plus * n_plus), 1e-30)) : 1.0)) / ((1.0 + (1.0 / sqrt(((a2 * tp) * tp) + 1.0))) * sqrt(1.0 + (a2 * ((e * e) - 1.0))))) * max(smooth, ((1.0 - lama_fresnel_average(e)) * a) / (a + 0.013)) : smooth;
+    return ((eta > 1.0001) * (a > 0.0)) ? (((((c2 * (e * e)) / ((e2m1 * q) * n_plus)) / sqrt(max(((a2 * (1.0 + tctp)) * (1.0 + tctp)) + (((c2 * (e * e)) / ((e2m1 * q) * n_plus)) * ((c2 * (e * e)) / ((e2m1 * q) * n_plus))), 1e-30))) + (step(1e-38, d_plus) ? n_plus / sqrt(max(((a2 * d_plus) * d_plus) + (n_plus * n_plus), 1e-30)) : 1.0)) / ((1.0 + (1.0 / sqrt(((a2 * tp) * tp) + 1.0))) * sqrt(1.0 + (a2 * ((e * e) - 1.0))))) * max(smooth, ((1.0 - lama_fresnel_average(e)) * a) / (a + 0.013)) : smooth;
 }
 
 // Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1, seen at
@@ -255,14 +263,14 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 // P - T1 returns like the first time and bounces with E, again in the cone or beyond it:
 //     again = E (tau^2 T1 + tau (1 - P) trapped) / (1 - E tau^2 (P - T1)).
 // first = tau^2 T1, later = tau^2 (P - T1) again + tau (1 - P) trapped (tau: the absorption along the
-// refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two,
-// trapped_share takes later's part of them.
+// refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two and
+// takes later's share of them.
 void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, color e_out, color r_in, float roughness, float eta, output color first_out, output color later_out)
 {
     color E = clamp(albedo, 0.0, 1.0);
     color tau2 = tau * tau;
     float a = lama_alpha(clamp(roughness, 0.0, 1.0));
-    float z = pow((a * max(eta, 1.0)) * (1.0 + sqrt(max(1.0 - (1.0 / (max(eta, 1.0) * max(eta, 1.0))), 0.0))), 0.7622);
+    float z = pow((a * max(eta, 1.0)) * (1.0 + lama_critical_cos(max(eta, 1.0))), 0.7622);
     color K = e_out * ((0.9322 * z) / (z + 0.5156));
     color Et = clamp(trapped_albedo, 0.0, 1.0);
     color trapped = (Et * K) / max(1.0 - (Et * ((r_in + e_out) - K)), 1e-06);
@@ -273,18 +281,22 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
 // already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
-// base reflects first (its albedo E is the closure's own).
+// base reflects first (its albedo E is the closure's own), and the share of it that leaves only after
+// further bounces on the base.
 //   glossy base: glossy_bounces' two parts, what leaves through the escape cone at once and what
-//                leaves after further bounces (cone_escape: P = 1 / eta^2 + (1 - 1 / eta^2) x, x the share
-//                near the mirror direction; a rough coat lets out less of it, rough_escape). A mirror
-//                (x = 1) under a smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F).
+//                leaves after further bounces (cone_escape: the share P of the lobe inside the cone and
+//                what of it leaves at once; a rough coat lets out less, rough_escape). A mirror under a
+//                smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F). share = later / (first + later):
+//                returned by the coat's Fresnel inside the cone or trapped by total internal reflection
+//                beyond it, that light has met the base's slopes more than once and leaves in a wider lobe
+//                around the same mirror direction (trapped_alpha; the conductor draws it so).
 //   diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
 //                inside: tau e_out / (1 - E' r_in), E' = trapped_albedo (most of r_in is total
 //                internal reflection, which meets the base beyond the escape cone).
 // tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
 // diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
 // the native implementation, one node where the formula takes twenty).
-color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, color trapped_albedo, float top_roughness)
+void lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color share_out)
 {
     float e = max(eta, 1.0);
     float r_b = clamp(base_roughness, 0.0, 1.0);
@@ -304,28 +316,8 @@ color lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorpt
     lama_glossy_bounces(E, Et, tau, inside_12, direct_13, e_out_10, r_in_11, r_b, e, first_14, later_15);
     color w_lobe = first_14 + later_15;
     color w_diffuse = (tau * e_out_10) / max(1.0 - (Et * r_in_11), 1e-06);
-    return mix(w_lobe, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
-}
-
-// Share of a glossy base's light under a coat of relative IOR eta that leaves only after further
-// bounces on the base -- returned by the coat's Fresnel inside the cone or trapped by total internal
-// reflection beyond it: glossy_bounces' later over all of it, without absorption (tau = 1, and
-// diffuse_exchange's e_out is then the hemispherical transmittance from inside, (1 - F_avg) / eta^2,
-// r_in = 1 - e_out), with the base's albedos for returned and trapped light (conductor_albedos). Each further
-// bounce spreads the light by the base's slopes once more, so it leaves in a wider lobe around the same mirror
-// direction (trapped_alpha) where coating_weight's total puts all of it in the first lobe. The coat is taken
-// as smooth (the conductor does not know its roughness). 0 at eta = 1.
-color lama_trapped_share(float cos_o, float fresnel_o, float eta, float roughness, color albedo, color trapped_albedo)
-{
-    float e = max(eta, 1.0);
-    float inside_16;
-    float direct_17;
-    lama_cone_escape(cos_o, e, roughness, 1.0 - clamp(fresnel_o, 0.0, 1.0), inside_16, direct_17);
-    float e_out = (1.0 - lama_fresnel_average(e)) / (e * e);
-    color first_18;
-    color later_19;
-    lama_glossy_bounces(albedo, trapped_albedo, 1.0, inside_16, direct_17, e_out, 1.0 - e_out, roughness, e, first_18, later_19);
-    return later_19 / max(first_18 + later_19, 1e-06);
+    weight_out = mix(w_lobe, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
+    share_out = later_15 / max(w_lobe, 1e-06);
 }
 
 // Cosine-weighted average of a white GGX lobe's single-scattering albedo (GGX_EAVG_FIT): 1 when smooth,
@@ -405,10 +397,18 @@ float lama_coat_eta(float top_ior, float outside_ior)
 
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
 // roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
-// topMix = 0 gives exactly the base. fresnel_o = F(cos_o, coat_eta).
-color lama_base_weight(float cos_o, float fresnel_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness)
+// topMix = 0 gives exactly the base; and the share of that light that leaves only after further bounces
+// on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which the layer
+// hands its base in the situation. fresnel_o = F(cos_o, coat_eta).
+void lama_base_weight(float cos_o, float fresnel_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out)
 {
-    return mix(color(1.0), lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
+    color weight_16;
+    color share_17;
+    lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness, weight_16, share_17);
+    float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
+    color weight = mix(color(1.0), weight_16, m);
+    weight_out = weight;
+    trapped_share_out = clamp(((m * share_17) * weight_16) / max(weight, 1e-06), 0.0, 1.0);
 }
 
 // Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
@@ -427,10 +427,10 @@ float lama_layer_roughness(float top_roughness, float base_roughness, float base
 color lama_layer_albedo(float top_mix, float top_ior, color top_albedo, color base_albedo, color coat_albedo, color absorption_color, float absorption_radius, float thickness)
 {
     float m = clamp(top_mix, 0.0, 1.0);
-    color e_out_20;
-    color r_in_21;
-    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_20, r_in_21);
-    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_20) * e_out_20, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
+    color e_out_18;
+    color r_in_19;
+    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_18, r_in_19);
+    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_18) * e_out_18, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
 }
 
 // A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0)).
@@ -530,12 +530,12 @@ void lama_conductor_fresnel_averages(color n, color k, float mu_c, output color 
 // beyond the escape cone (mu < mu_c = sqrt(1 - 1 / eta^2)), for the light it traps.
 void lama_conductor_albedos(color n, color k, float eta, output color returned_out, output color trapped_out)
 {
-    float mu_c = sqrt(max(1.0 - (1.0 / (max(eta, 1.0) * max(eta, 1.0))), 0.0));
-    color cone_22;
-    color beyond_23;
-    lama_conductor_fresnel_averages(n, k, mu_c, cone_22, beyond_23);
-    returned_out = mix(cone_22, beyond_23, mu_c * mu_c);
-    trapped_out = beyond_23;
+    float mu_c = lama_critical_cos(eta);
+    color cone_20;
+    color beyond_21;
+    lama_conductor_fresnel_averages(n, k, mu_c, cone_20, beyond_21);
+    returned_out = mix(cone_20, beyond_21, mu_c * mu_c);
+    trapped_out = beyond_21;
 }
 
 // The albedos a coat of absolute IOR ``ior`` (under air) sees its base with in the inter-reflections
@@ -556,14 +556,14 @@ void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float
 {
     color n_rel = conductor_n / max(ior, 0.0001);
     color k_rel = conductor_k / max(ior, 0.0001);
-    color returned_24;
-    color trapped_25;
-    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_24, trapped_25);
+    color returned_22;
+    color trapped_23;
+    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_22, trapped_23);
     float eta_s = lama_relative_ior(max(surface_ior, 1.0), max(ior, 1.0));
     float f_avg = lama_fresnel_average(eta_s);
     float leave = (1.0 - f_avg) / (eta_s * eta_s);
-    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_24 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
-    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_25 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
+    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_22 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
+    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_23 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
 }
 
 // Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2.

@@ -120,6 +120,15 @@ _GL_X = (-0.8611363115940526, -0.3399810435848563, 0.3399810435848563, 0.8611363
 _GL_W = (0.3478548451374538, 0.6521451548625461, 0.6521451548625461, 0.3478548451374538)
 
 
+@formula
+def critical_cos(o, eta: FLOAT) -> FLOAT:
+    """Cosine of the critical angle inside a coat of relative IOR eta >= 1, mu_c = sqrt(1 - 1 / eta^2): the
+    escape cone's edge (0 at eta = 1, where the cone is the hemisphere). (eta - 1)(eta + 1) for eta^2 - 1:
+    no cancellation near eta = 1."""
+    e = o.max(eta, 1.0)
+    return o.sqrt((e - 1.0) * (e + 1.0)) / e
+
+
 @formula(outputs=("e_out", "r_in"))
 def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR, COLOR):
     """Light exchanged between a diffuse base and the coat above it, all bounces, thin-layer limit
@@ -131,7 +140,7 @@ def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR
     tau(mu) = c^(x / mu), x = thickness / radius; so without absorption e_out + r_in = 1 exactly.
     4-point Gauss-Legendre on each interval; on [mu_c, 1] in s with mu = mu_c + (1 - mu_c) s^2,
     which removes the sqrt(mu - mu_c) of the Fresnel transmission at the critical angle."""
-    mu_c = o.let("mu_c", o.sqrt(o.max(1.0 - 1.0 / o.max(eta * eta, 1.0), 0.0)))
+    mu_c = o.let("mu_c", critical_cos(o, eta))
     all_ = e_out = escaped2 = 0.0
     for i in range(4):
         m = 0.5 * (_GL_X[i] + 1.0)  # on [0, 1]
@@ -176,7 +185,7 @@ def cone_edge(o, cos_o: FLOAT, eta: FLOAT) -> (FLOAT, FLOAT, FLOAT, FLOAT, FLOAT
     e = o.let("e", o.max(eta, 1.0))
     inv = o.let("inv", 1.0 / e)
     e2m1 = o.let("e2m1", (e - 1.0) * (e + 1.0))  # eta^2 - 1 without the cancellation near eta = 1
-    mu_c = o.let("mu_c", o.sqrt(e2m1) * inv)
+    mu_c = o.let("mu_c", critical_cos(o, e))
     c = o.let("c", o.clamp(cos_o, 0.0, 1.0))
     st = o.let("st", o.sqrt((1.0 - c) * (1.0 + c)) * inv)
     ct = o.let("ct", o.sqrt(e2m1 + c * c) * inv)
@@ -264,7 +273,8 @@ def rough_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT
     facets = (g_minus + g_plus) / (visible * o.sqrt(1.0 + a2 * (e * e - 1.0)))
     smooth = o.let("smooth", 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
     through = o.max(smooth, (1.0 - fresnel_average(o, e)) * a / (a + ROUGH_ESCAPE_FLOOR))
-    return o.select(o.gt(eta, 1.0 + ETA_EPS), facets * through, smooth)
+    # a smooth coat (or none) takes 1 - F as it is: what facets * through comes to there, without its nodes
+    return o.select(o.gt(eta, 1.0 + ETA_EPS) * o.gt(a, 0.0), facets * through, smooth)
 
 
 @formula(outputs=("inside", "direct"))
@@ -292,8 +302,8 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     P - T1 returns like the first time and bounces with E, again in the cone or beyond it:
         again = E (tau^2 T1 + tau (1 - P) trapped) / (1 - E tau^2 (P - T1)).
     first = tau^2 T1, later = tau^2 (P - T1) again + tau (1 - P) trapped (tau: the absorption along the
-    refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two,
-    trapped_share takes later's part of them."""
+    refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two and
+    takes later's share of them."""
     E = o.let("E", o.clamp(albedo, 0.0, 1.0))
     P = o.let("P", inside)
     T1 = o.let("T1", direct)
@@ -301,8 +311,8 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     kappa_max, c_k, n_k = ESCAPE_TRAP
     e = o.max(eta, 1.0)
     a = o.let("a", alpha(o, o.clamp(roughness, 0.0, 1.0)))
-    # (alpha / tan(theta_c / 2))^n
-    z = o.let("z", o.pow(a * e * (1.0 + o.sqrt(o.max(1.0 - 1.0 / (e * e), 0.0))), n_k))
+    # (alpha / tan(theta_c / 2))^n, tan(theta_c / 2) = 1 / (eta (1 + mu_c)) (cone_edge's t_perp)
+    z = o.let("z", o.pow(a * e * (1.0 + critical_cos(o, e)), n_k))
     K = o.let("K", e_out * (kappa_max * z / (z + c_k)))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
     trapped = o.let("trapped", Et * K / o.max(1.0 - Et * (r_in + e_out - K), 1e-6))
@@ -311,17 +321,21 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     return tau2 * T1, tau2 * (P - T1) * again + beyond
 
 
-@formula
+@formula(outputs=("weight", "share"))
 def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
                    thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR, trapped_albedo: COLOR,
-                   top_roughness: FLOAT) -> COLOR:
+                   top_roughness: FLOAT) -> (COLOR, COLOR):
     """Weight of the base under a coat beyond the view-side Fresnel that the top's layering
     already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
-    base reflects first (its albedo E is the closure's own).
+    base reflects first (its albedo E is the closure's own), and the share of it that leaves only after
+    further bounces on the base.
       glossy base: glossy_bounces' two parts, what leaves through the escape cone at once and what
-                   leaves after further bounces (cone_escape: P = 1 / eta^2 + (1 - 1 / eta^2) x, x the share
-                   near the mirror direction; a rough coat lets out less of it, rough_escape). A mirror
-                   (x = 1) under a smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F).
+                   leaves after further bounces (cone_escape: the share P of the lobe inside the cone and
+                   what of it leaves at once; a rough coat lets out less, rough_escape). A mirror under a
+                   smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F). share = later / (first + later):
+                   returned by the coat's Fresnel inside the cone or trapped by total internal reflection
+                   beyond it, that light has met the base's slopes more than once and leaves in a wider lobe
+                   around the same mirror direction (trapped_alpha; the conductor draws it so).
       diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
                    inside: tau e_out / (1 - E' r_in), E' = trapped_albedo (most of r_in is total
                    internal reflection, which meets the base beyond the escape cone).
@@ -344,25 +358,7 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
     w_lobe = o.let("w_lobe", first + later)
     # diffuse base
     w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - Et * r_in, 1e-6))
-    return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0))
-
-
-@formula
-def trapped_share(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT, albedo: COLOR,
-                  trapped_albedo: COLOR) -> COLOR:
-    """Share of a glossy base's light under a coat of relative IOR eta that leaves only after further
-    bounces on the base -- returned by the coat's Fresnel inside the cone or trapped by total internal
-    reflection beyond it: glossy_bounces' later over all of it, without absorption (tau = 1, and
-    diffuse_exchange's e_out is then the hemispherical transmittance from inside, (1 - F_avg) / eta^2,
-    r_in = 1 - e_out), with the base's albedos for returned and trapped light (conductor_albedos). Each further
-    bounce spreads the light by the base's slopes once more, so it leaves in a wider lobe around the same mirror
-    direction (trapped_alpha) where coating_weight's total puts all of it in the first lobe. The coat is taken
-    as smooth (the conductor does not know its roughness). 0 at eta = 1."""
-    e = o.let("e", o.max(eta, 1.0))
-    P, T1 = cone_escape(o, cos_o, e, roughness, 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
-    e_out = o.let("e_out", (1.0 - fresnel_average(o, e)) / (e * e))
-    first, later = glossy_bounces(o, albedo, trapped_albedo, 1.0, P, T1, e_out, 1.0 - e_out, roughness, e)
-    return later / o.max(first + later, 1e-6)
+    return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0)), later / o.max(w_lobe, 1e-6)
 
 
 # The white GGX lobe's average single-scattering albedo, E_avg = 1 - c0 a^2 / (1 + c1 a + c2 a^2): the fit
@@ -460,19 +456,22 @@ def coat_eta(o, top_ior: FLOAT, outside_ior: FLOAT) -> FLOAT:
     return o.max(top_ior / o.max(outside_ior, 1e-4), 1.0)
 
 
-@formula
+@formula(outputs=("weight", "trapped_share"))
 def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, coating: FLOAT, top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT,
                 absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT, base_roughness: FLOAT,
                 base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR, trapped_albedo: COLOR,
-                top_roughness: FLOAT) -> COLOR:
+                top_roughness: FLOAT) -> (COLOR, COLOR):
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
     roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
-    topMix = 0 gives exactly the base. fresnel_o = F(cos_o, coat_eta)."""
+    topMix = 0 gives exactly the base; and the share of that light that leaves only after further bounces
+    on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which the layer
+    hands its base in the situation. fresnel_o = F(cos_o, coat_eta)."""
     r_b = o.max(o.max(base_roughness, base_floor), base_is_diffuse)
-    w = coating_weight(o, cos_o, fresnel_o, coat_eta(o, top_ior, outside_ior), absorption_color, absorption_radius,
-                       thickness, r_b, base_albedo, trapped_albedo, top_roughness)
-    m = o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0)
-    return o.mix(o.color(1.0), w, m)
+    w, share = coating_weight(o, cos_o, fresnel_o, coat_eta(o, top_ior, outside_ior), absorption_color,
+                              absorption_radius, thickness, r_b, base_albedo, trapped_albedo, top_roughness)
+    m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
+    weight = o.let("weight", o.mix(o.color(1.0), w, m))
+    return weight, o.clamp(m * share * w / o.max(weight, 1e-6), 0.0, 1.0)
 
 
 @formula
@@ -621,8 +620,7 @@ def conductor_albedos(o, n: COLOR, k: COLOR, eta: FLOAT) -> (COLOR, COLOR):
     """A conductor's albedos (complex IOR n + ik relative to the coat above it) under a coat of relative IOR eta:
     its Fresnel averaged over the hemisphere, for the light the coat's Fresnel returns, and over the directions
     beyond the escape cone (mu < mu_c = sqrt(1 - 1 / eta^2)), for the light it traps."""
-    e = o.max(eta, 1.0)
-    mu_c = o.let("mu_c", o.sqrt(o.max(1.0 - 1.0 / (e * e), 0.0)))
+    mu_c = o.let("mu_c", critical_cos(o, eta))
     cone, beyond = conductor_fresnel_averages(o, n, k, mu_c)
     return o.mix(cone, beyond, mu_c * mu_c), beyond
 

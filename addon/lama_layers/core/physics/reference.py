@@ -11,7 +11,7 @@ from .. import nodedefs
 from . import formulas as F
 from .ops import evaluate
 
-__all__ = ["F", "evaluate", "mode_flags", "base_situation", "base_weight"]
+__all__ = ["F", "evaluate", "mode_flags", "base_situation", "base_weight", "trapped_share"]
 
 
 def mode_flags(mode, base_is_diffuse=False):
@@ -34,11 +34,9 @@ def base_situation(mode, *, outside_ior=1.0, roughness_floor=0.0, view_eta=1.0, 
     return float(ior), float(floor), float(eta), float(coat)
 
 
-def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorption_color=(1, 1, 1),
-                absorption_radius=1.0, top_thickness=0.0, base_roughness=0.0, base_is_diffuse=False,
-                base_albedo=(0, 0, 0), trapped_albedo=None, top_roughness=0.0, roughness_floor=0.0):
-    """The colour a layer in ``mode`` puts on its base, per view cosine; shape (..., 3). ``trapped_albedo``
-    (albedo_under's second output) is ``base_albedo`` unless given."""
+def _base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorption_color=(1, 1, 1),
+                 absorption_radius=1.0, top_thickness=0.0, base_roughness=0.0, base_is_diffuse=False,
+                 base_albedo=(0, 0, 0), trapped_albedo=None, top_roughness=0.0, roughness_floor=0.0):
     c, _r = mode_flags(mode, base_is_diffuse)
     _ior, floor, _eta, _coat = base_situation(mode, outside_ior=outside_ior, roughness_floor=roughness_floor,
                                               top_ior=top_ior, top_roughness=top_roughness, top_mix=top_mix,
@@ -52,3 +50,16 @@ def base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorptio
                     base_is_diffuse=float(base_is_diffuse), base_albedo=base_albedo,
                     trapped_albedo=base_albedo if trapped_albedo is None else trapped_albedo,
                     top_roughness=top_roughness)
+
+
+def base_weight(mode, cos_o, **layer):
+    """The colour a layer in ``mode`` puts on its base, per view cosine; shape (..., 3). ``layer``: the top's and
+    the base's parameters (_base_weight's keywords); ``trapped_albedo`` (albedo_under's second output) is
+    ``base_albedo`` unless given."""
+    return _base_weight(mode, cos_o, **layer)[0]
+
+
+def trapped_share(mode, cos_o, **layer):
+    """The share of the base's light that leaves only after further bounces, which the layer hands its base
+    (base_weight's second output); as base_weight."""
+    return _base_weight(mode, cos_o, **layer)[1]
