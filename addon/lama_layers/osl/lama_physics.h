@@ -289,7 +289,10 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 //                smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F). share = later / (first + later):
 //                returned by the coat's Fresnel inside the cone or trapped by total internal reflection
 //                beyond it, that light has met the base's slopes more than once and leaves in a wider lobe
-//                around the same mirror direction (trapped_alpha; the conductor draws it so).
+//                around the same mirror direction (trapped_alpha; the conductor draws it so). The share is
+//                taken as if the coat were clear (no absorption along the view ray nor in the exchange),
+//                as the conductor took it before the layer handed it over: with the absorption the
+//                comparison set's absorbing coats came out further from the truth (docs/NOTES.md).
 //   diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
 //                inside: tau e_out / (1 - E' r_in), E' = trapped_albedo (most of r_in is total
 //                internal reflection, which meets the base beyond the escape cone).
@@ -316,8 +319,12 @@ void lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorpti
     lama_glossy_bounces(E, Et, tau, inside_12, direct_13, e_out_10, r_in_11, r_b, e, first_14, later_15);
     color w_lobe = first_14 + later_15;
     color w_diffuse = (tau * e_out_10) / max(1.0 - (Et * r_in_11), 1e-06);
+    float e_clear = (1.0 - lama_fresnel_average(e)) / (e * e);
+    color first_16;
+    color later_17;
+    lama_glossy_bounces(E, Et, 1.0, inside_12, direct_13, e_clear, 1.0 - e_clear, r_b, e, first_16, later_17);
     weight_out = mix(w_lobe, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
-    share_out = later_15 / max(w_lobe, 1e-06);
+    share_out = later_17 / max(first_16 + later_17, 1e-06);
 }
 
 // Cosine-weighted average of a white GGX lobe's single-scattering albedo (GGX_EAVG_FIT): 1 when smooth,
@@ -402,13 +409,13 @@ float lama_coat_eta(float top_ior, float outside_ior)
 // hands its base in the situation. fresnel_o = F(cos_o, coat_eta).
 void lama_base_weight(float cos_o, float fresnel_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out)
 {
-    color weight_16;
-    color share_17;
-    lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness, weight_16, share_17);
+    color weight_18;
+    color share_19;
+    lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness, weight_18, share_19);
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
-    color weight = mix(color(1.0), weight_16, m);
+    color weight = mix(color(1.0), weight_18, m);
     weight_out = weight;
-    trapped_share_out = clamp(((m * share_17) * weight_16) / max(weight, 1e-06), 0.0, 1.0);
+    trapped_share_out = clamp(((m * share_19) * weight_18) / max(weight, 1e-06), 0.0, 1.0);
 }
 
 // Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
@@ -427,10 +434,10 @@ float lama_layer_roughness(float top_roughness, float base_roughness, float base
 color lama_layer_albedo(float top_mix, float top_ior, color top_albedo, color base_albedo, color coat_albedo, color absorption_color, float absorption_radius, float thickness)
 {
     float m = clamp(top_mix, 0.0, 1.0);
-    color e_out_18;
-    color r_in_19;
-    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_18, r_in_19);
-    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_18) * e_out_18, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
+    color e_out_20;
+    color r_in_21;
+    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_20, r_in_21);
+    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_20) * e_out_20, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
 }
 
 // A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0)).
@@ -531,11 +538,11 @@ void lama_conductor_fresnel_averages(color n, color k, float mu_c, output color 
 void lama_conductor_albedos(color n, color k, float eta, output color returned_out, output color trapped_out)
 {
     float mu_c = lama_critical_cos(eta);
-    color cone_20;
-    color beyond_21;
-    lama_conductor_fresnel_averages(n, k, mu_c, cone_20, beyond_21);
-    returned_out = mix(cone_20, beyond_21, mu_c * mu_c);
-    trapped_out = beyond_21;
+    color cone_22;
+    color beyond_23;
+    lama_conductor_fresnel_averages(n, k, mu_c, cone_22, beyond_23);
+    returned_out = mix(cone_22, beyond_23, mu_c * mu_c);
+    trapped_out = beyond_23;
 }
 
 // The albedos a coat of absolute IOR ``ior`` (under air) sees its base with in the inter-reflections
@@ -556,14 +563,14 @@ void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float
 {
     color n_rel = conductor_n / max(ior, 0.0001);
     color k_rel = conductor_k / max(ior, 0.0001);
-    color returned_22;
-    color trapped_23;
-    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_22, trapped_23);
+    color returned_24;
+    color trapped_25;
+    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_24, trapped_25);
     float eta_s = lama_relative_ior(max(surface_ior, 1.0), max(ior, 1.0));
     float f_avg = lama_fresnel_average(eta_s);
     float leave = (1.0 - f_avg) / (eta_s * eta_s);
-    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_22 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
-    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_23 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
+    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_24 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
+    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_25 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
 }
 
 // Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2.

@@ -335,7 +335,10 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
                    smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F). share = later / (first + later):
                    returned by the coat's Fresnel inside the cone or trapped by total internal reflection
                    beyond it, that light has met the base's slopes more than once and leaves in a wider lobe
-                   around the same mirror direction (trapped_alpha; the conductor draws it so).
+                   around the same mirror direction (trapped_alpha; the conductor draws it so). The share is
+                   taken as if the coat were clear (no absorption along the view ray nor in the exchange),
+                   as the conductor took it before the layer handed it over: with the absorption the
+                   comparison set's absorbing coats came out further from the truth (docs/NOTES.md).
       diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
                    inside: tau e_out / (1 - E' r_in), E' = trapped_albedo (most of r_in is total
                    internal reflection, which meets the base beyond the escape cone).
@@ -358,7 +361,12 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
     w_lobe = o.let("w_lobe", first + later)
     # diffuse base
     w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - Et * r_in, 1e-6))
-    return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0)), later / o.max(w_lobe, 1e-6)
+    # the share as if the coat were clear (docstring): then e_out is the hemispherical transmittance from
+    # inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out
+    e_clear = o.let("e_clear", (1.0 - fresnel_average(o, e)) / (e * e))
+    first_clear, later_clear = glossy_bounces(o, E, Et, 1.0, P, T1, e_clear, 1.0 - e_clear, r_b, e)
+    share = later_clear / o.max(first_clear + later_clear, 1e-6)
+    return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0)), share
 
 
 # The white GGX lobe's average single-scattering albedo, E_avg = 1 - c0 a^2 / (1 + c1 a + c2 a^2): the fit
