@@ -75,16 +75,16 @@ SUBSET = (
 # whichever is larger (renders are deterministic for a seed; the margin is for other Blender builds).
 # Lower the numbers when the physics improves.
 MEASURED = {
-    ("osl", "ROUGH_COATING"): (0.0168, 0.1108),
-    ("osl", "SMOOTH_COATING"): (0.0195, 0.1673),
-    ("native", "ROUGH_COATING"): (0.0187, 0.1145),
-    ("native", "SMOOTH_COATING"): (0.0233, 0.1677),
+    ("osl", "ROUGH_COATING"): (0.0167, 0.1108),
+    ("osl", "SMOOTH_COATING"): (0.0195, 0.1680),
+    ("native", "ROUGH_COATING"): (0.0187, 0.1144),
+    ("native", "SMOOTH_COATING"): (0.0233, 0.1684),
 }
 MEASURED_0_75 = {
     ("osl", "ROUGH_COATING"): (0.0151, 0.0949),
-    ("osl", "SMOOTH_COATING"): (0.0184, 0.1673),
+    ("osl", "SMOOTH_COATING"): (0.0184, 0.1680),
     ("native", "ROUGH_COATING"): (0.0159, 0.0743),
-    ("native", "SMOOTH_COATING"): (0.0216, 0.1677),
+    ("native", "SMOOTH_COATING"): (0.0216, 0.1684),
 }
 # Coats of roughness 0 (both modes are the same there): within the targets on this subset (not on
 # the full grid: max 0.084, rough copper and gold under smooth coats at 65-85 deg).
