@@ -17,6 +17,7 @@ import numpy as np
 
 from lama_layers.core import presets
 from lama_layers.core.physics import formulas as F
+from lama_layers.core.physics import reference as R
 from lama_layers.core.physics.ops import evaluate
 
 from . import exact
@@ -217,9 +218,7 @@ def model_weight(cos_o, eta, roughness, metal=None, albedo=None):
     """coating_weight for a smooth clear coat over the metal, with the albedos the layer gives it (albedo_under),
     or over a base of this albedo (for returned and trapped light alike); and the view's Fresnel F."""
     if albedo is None:
-        n, k = (np.array(v) for v in presets.conductor(metal))
-        E, Et = evaluate(F.albedo_under, albedo=evaluate(F.conductor_albedo, n=n, k=k, tint=np.ones(3)),
-                         conductor_n=n, conductor_k=k, surface_ior=1.0, ior=eta)
+        E, Et = R.conductor_albedos_under(*presets.conductor(metal), eta)
     else:
         E = Et = np.asarray(albedo, float)
     fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(cos_o), eta=np.float64(eta))

@@ -42,8 +42,7 @@ def albedo(slab, cos_o):
     eta = coat.ior
     n, k = np.array(base.n), np.array(base.k)
     f0 = evaluate(F.conductor_albedo, n=n / eta, k=k / eta, tint=np.ones(3))
-    E, Et = evaluate(F.albedo_under, albedo=evaluate(F.conductor_albedo, n=n, k=k, tint=np.ones(3)),
-                     conductor_n=n, conductor_k=k, surface_ior=1.0, ior=eta)
+    E, Et = R.conductor_albedos_under(n, k, eta)
     own = evaluate(F.multiscatter_fresnel, fresnel=f0, alpha=evaluate(F.alpha, roughness=base.roughness))
     mu = np.asarray(cos_o, float)
     top = evaluate(F.fresnel_dielectric, cos_i=mu, eta=np.full(mu.shape, eta))[..., None]

@@ -64,10 +64,7 @@ def share(eta, roughness, theta_o, paths=3000, seed=0):
     e = st.brdf_cos(s, st.in_plane(theta_o), HEMISPHERE, paths, seed, split_base=True)
     first = (e.mean * HEMISPHERE_W[:, None]).sum(axis=0)
     later = (e.later * HEMISPHERE_W[:, None]).sum(axis=0)
-    # the albedos the layer sees the conductor with: its Fresnel relative to the coat, averaged (albedo_under)
-    n, k = np.asarray(s.base.n), np.asarray(s.base.k)
-    returned, trapped = evaluate(F.albedo_under, albedo=evaluate(F.conductor_albedo, n=n, k=k, tint=np.ones(3)),
-                                 conductor_n=n, conductor_k=k, surface_ior=1.0, ior=eta)
+    returned, trapped = R.conductor_albedos_under(s.base.n, s.base.k, eta)
     model = R.trapped_share("SMOOTH_COATING", np.cos(np.radians(theta_o)), top_ior=eta, base_roughness=roughness,
                             base_albedo=returned, trapped_albedo=trapped)
     return later / (first + later), np.asarray(model)

@@ -11,7 +11,7 @@ from .. import nodedefs
 from . import formulas as F
 from .ops import evaluate
 
-__all__ = ["F", "evaluate", "mode_flags", "base_situation", "base_weight", "trapped_share"]
+__all__ = ["F", "evaluate", "mode_flags", "base_situation", "base_weight", "trapped_share", "conductor_albedos_under"]
 
 
 def mode_flags(mode, base_is_diffuse=False):
@@ -63,3 +63,12 @@ def trapped_share(mode, cos_o, **layer):
     """The share of the base's light that leaves only after further bounces, which the layer hands its base
     (base_weight's second output); as base_weight."""
     return _base_weight(mode, cos_o, **layer)[1]
+
+
+def conductor_albedos_under(n, k, ior):
+    """(returned, trapped): the albedos a layer whose top has absolute IOR ``ior`` sees an untinted bare conductor
+    of complex IOR n + ik (in vacuum) with -- what the layer builder feeds ``base_weight`` (albedo_under over the
+    conductor's own albedo in air)."""
+    n, k = np.asarray(n, float), np.asarray(k, float)
+    return evaluate(F.albedo_under, albedo=evaluate(F.conductor_albedo, n=n, k=k, tint=np.ones(3)),
+                    conductor_n=n, conductor_k=k, surface_ior=1.0, ior=ior)
