@@ -160,3 +160,30 @@ def test_a_layers_albedo_seen_from_inside_its_top():
         for color, thickness in (((0, 0, 0), 0.0), ((1, 1, 1), 10.0), ((0.2, 0.5, 0.9), 1e6)):
             a = layer(mix=mix, color=color, thickness=thickness, top_albedo=np.ones(3))
             assert np.isfinite(a).all() and (a >= 0).all() and (a <= 1).all(), (mix, color, thickness, a)
+
+
+def test_a_bumped_base_is_seen_through_the_coat_at_its_mirror_direction():
+    """mirror_view: with the Normal input unconnected, the view cosine and Fresnel given, exactly; with it equal to
+    the surface's, the same to rounding; a base normal bisecting the refracted view ray and the coat's normal mirrors
+    it straight up (seen as at normal view, F at normal incidence); one tilted so far that the mirror direction is
+    beyond the escape cone, 0 (F = 1)."""
+    n, eta = np.array([0.0, 0.0, 1.0]), 1.5
+
+    def mirror(c, normal_input, fresnel_o=0.123):
+        incoming = np.array([np.sqrt(1 - c * c), 0.0, c])
+        return [float(x) for x in evaluate(F.mirror_view, cos_o=c, fresnel_o=fresnel_o, incoming=incoming,
+                                           geometric_normal=n, normal_input=normal_input, eta=eta)]
+
+    def fresnel(c):
+        return float(evaluate(F.fresnel_dielectric, cos_i=c, eta=eta))
+
+    for c in (1.0, 0.7, 0.2):
+        assert mirror(c, np.zeros(3)) == [c, 0.123]
+        cm, fm = mirror(c, n)
+        assert cm == pytest.approx(c, abs=1e-9) and fm == pytest.approx(fresnel(c), abs=1e-9)
+        ct = np.sqrt(1 - (1 - c * c) / eta**2)
+        t = (c / eta - ct) * n - np.array([np.sqrt(1 - c * c), 0.0, c]) / eta  # the refracted view ray, downward
+        cm, fm = mirror(c, (n - t) / np.linalg.norm(n - t))
+        assert cm == pytest.approx(1.0, abs=1e-9) and fm == pytest.approx(fresnel(1.0), abs=1e-9)
+    # tilted 30 degrees, seen at normal view: the mirror direction 60 degrees from the normal inside, beyond 41.8
+    assert mirror(1.0, np.array([-0.5, 0.0, np.sqrt(0.75)])) == [0.0, 1.0]

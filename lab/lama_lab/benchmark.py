@@ -11,9 +11,10 @@ Principled BSDF coat under SVM. The machine is shared and noisy: trust ratios.
 Variants: the Principled coat (SVM, OSL); each Lama mode in its exact OSL
 implementation (Cycles OSL) and its native one (Cycles SVM); a three-level
 stack in both; a coat over a diffuse base in Fresnel Blend and in Smooth Coating (what Auto
-chooses between there); and the Lama materials under OSL with their native branch cut
-out (what the exact branch alone costs, to measure what carrying the native
-branch costs OSL).
+chooses between there); Rough Coating and Fresnel Blend over a bumped gold (natively: what a
+coating costs over a base with a Normal input, where its escape is taken at the base's mirror
+view); and the Lama materials under OSL with their native branch cut out (what the exact branch
+alone costs, to measure what carrying the native branch costs OSL).
 """
 
 import statistics
@@ -27,6 +28,7 @@ from lama_layers.core import specs
 from . import probe, render
 
 GOLD = specs.Conductor(preset="gold", roughness=0.2)
+BUMPY_GOLD = specs.Conductor(preset="gold", roughness=0.2, bump=specs.Bump(strength=0.4, scale=20.0, distance=0.02))
 COAT = specs.Dielectric(ior=1.5, roughness=0.1, absorption_color=(0.9, 0.7, 0.9))
 MODES = ("FRESNEL_BLEND", "ROUGH_COATING", "SMOOTH_COATING", "AUTO")
 
@@ -94,6 +96,8 @@ def variants():
         for suffix, backend in (("OSL", "osl"), ("NATIVE", "svm")):
             out[f"DIFFUSE_BASE_{mode}_{suffix}"] = (lambda mode=mode: api.build_material(mode, lama(mode, PLASTIC)),
                                                     backend)
+    for mode in ("FRESNEL_BLEND", "ROUGH_COATING"):  # over a bumped base: a coating's escape at its mirror view
+        out[f"BUMPED_BASE_{mode}_NATIVE"] = (lambda mode=mode: api.build_material(mode, lama(mode, BUMPY_GOLD)), "svm")
     for mode in ("FRESNEL_BLEND", "ROUGH_COATING"):
         out[f"{mode}_OSL_ONLY"] = (lambda mode=mode: osl_only(api.build_material(mode, lama(mode))), "osl")
     return out
@@ -141,6 +145,11 @@ def summarize(per_sample):
         if fb and sc:
             ratios[f"diffuse_base_coating_over_fresnel_blend_{suffix.lower()}"] = (statistics.median(sc) /
                                                                                   statistics.median(fb))
+    names = ("BUMPED_BASE_ROUGH_COATING_NATIVE", "BUMPED_BASE_FRESNEL_BLEND_NATIVE", "ROUGH_COATING_NATIVE",
+             "FRESNEL_BLEND_NATIVE")
+    if all(n in per_sample for n in names):  # what the mirror view adds where the base has a bump, the bump apart
+        rc_b, fb_b, rc, fb = (statistics.median(per_sample[n]) for n in names)
+        ratios["bumped_base_coating_extra_over_flat_native"] = (rc_b - fb_b) / (rc - fb)
     if "STACK_OSL" in per_sample and "ROUGH_COATING_OSL" in per_sample:
         ratios["stack_over_one_level_osl"] = (statistics.median(per_sample["STACK_OSL"]) /
                                               statistics.median(per_sample["ROUGH_COATING_OSL"]))

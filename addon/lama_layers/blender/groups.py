@@ -540,11 +540,13 @@ def _build_layer(tree, kind="layer"):
         cos_o = cos_view(b, ng, incoming, -700, y - 300)
         eta = b.formula(F.coat_eta, [top.outputs["ior"], s["outside_ior"]], -900, y - 500)
         fresnel = fresnel_view(b, eta, None, -700, y - 500)
-        weight, share = b.formula(F.base_weight, [cos_o, fresnel, coating, mix, top.outputs["ior"], s["outside_ior"],
-                                           top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness,
-                                           base.outputs["roughness"], floor, base.outputs["is_diffuse"],
-                                           albedo, trapped_albedo, top.outputs["roughness"]], -400, y - 300,
-                           label="base weight")
+        cos_m, fresnel_m = b.formula(F.mirror_view, [cos_o, fresnel, incoming, ng, base.outputs["normal"], eta],
+                                     -550, y - 650, label="mirror view")
+        weight, share = b.formula(F.base_weight, [
+            cos_o, fresnel, cos_m, fresnel_m, coating, mix, top.outputs["ior"], s["outside_ior"],
+            top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness, base.outputs["roughness"],
+            floor, base.outputs["is_diffuse"], albedo, trapped_albedo, top.outputs["roughness"]], -400, y - 300,
+            label="base weight")
         tint = b.node("ShaderNodeVectorMath", -150, y - 300, operation="MULTIPLY", label="base tint")
         b.links.new(s["coat_tint"], tint.inputs[0])
         b.links.new(weight, tint.inputs[1])

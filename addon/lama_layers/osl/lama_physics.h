@@ -298,8 +298,10 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 //                internal reflection, which meets the base beyond the escape cone).
 // tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
 // diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
-// the native implementation, one node where the formula takes twenty).
-void lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color share_out)
+// the native implementation, one node where the formula takes twenty). cos_mirror, fresnel_mirror: the view a flat
+// base would be seen at to reflect where this one does, and F there (mirror_view; cos_o and fresnel_o for a flat
+// base): the glossy lobe's escape is taken there.
+void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color share_out)
 {
     float e = max(eta, 1.0);
     float r_b = clamp(base_roughness, 0.0, 1.0);
@@ -309,10 +311,10 @@ void lama_coating_weight(float cos_o, float fresnel_o, float eta, color absorpti
     color e_out_10;
     color r_in_11;
     lama_diffuse_exchange(e, absorption_color, x, e_out_10, r_in_11);
-    float F = clamp(fresnel_o, 0.0, 1.0);
+    float F = clamp(fresnel_mirror, 0.0, 1.0);
     float inside_12;
     float direct_13;
-    lama_cone_escape(cos_o, e, r_b, lama_rough_escape(cos_o, F, e, top_roughness), inside_12, direct_13);
+    lama_cone_escape(cos_mirror, e, r_b, lama_rough_escape(cos_mirror, F, e, top_roughness), inside_12, direct_13);
     color Et = clamp(trapped_albedo, 0.0, 1.0);
     color first_14;
     color later_15;
@@ -402,16 +404,35 @@ float lama_coat_eta(float top_ior, float outside_ior)
     return max(top_ior / max(outside_ior, 0.0001), 1.0);
 }
 
+// The outside view cosine at which a flat base under a coat of relative IOR eta would reflect the refracted view
+// where this base, of its own normal (its Normal input: a bump), does, and the coat's Fresnel there: the escape cone
+// stays around the coat's normal (geometric_normal), the base's lobe goes around the mirror of the refracted view
+// ray about the base's normal. A base tilted toward the view sends its lobe nearer the cone's edge or beyond it
+// (total internal reflection: the cosine 0). cos_o and fresnel_o (F(cos_o, eta)) themselves when the Normal input
+// is not connected ((0,0,0)): a constant there, so the renderer folds the rest away and a flat base pays nothing.
+void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geometric_normal, vector normal_input, float eta, output float cos_mirror_out, output float fresnel_mirror_out)
+{
+    vector n = normalize(geometric_normal);
+    float c = clamp(cos_o, 0.0, 1.0);
+    float e = max(eta, 1.0);
+    vector nb = normalize(normal_input);
+    vector v = normalize(incoming);
+    vector t = (((c / e) - lama_refracted_cos(c, e)) * n) - (v * (1.0 / e));
+    float cos_m = sqrt(max(1.0 - ((e * e) * (1.0 - (clamp(dot(t - ((2.0 * dot(t, nb)) * nb), n), 0.0, 1.0) * clamp(dot(t - ((2.0 * dot(t, nb)) * nb), n), 0.0, 1.0)))), 0.0));
+    cos_mirror_out = (length(normal_input) > 1e-06) ? cos_m : cos_o;
+    fresnel_mirror_out = (length(normal_input) > 1e-06) ? lama_fresnel_dielectric(cos_m, e) : fresnel_o;
+}
+
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
 // roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
 // topMix = 0 gives exactly the base; and the share of that light that leaves only after further bounces
 // on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which the layer
-// hands its base in the situation. fresnel_o = F(cos_o, coat_eta).
-void lama_base_weight(float cos_o, float fresnel_o, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out)
+// hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror: mirror_view's.
+void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out)
 {
     color weight_18;
     color share_19;
-    lama_coating_weight(cos_o, fresnel_o, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness, weight_18, share_19);
+    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness, weight_18, share_19);
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     color weight = mix(color(1.0), weight_18, m);
     weight_out = weight;

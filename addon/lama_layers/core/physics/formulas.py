@@ -322,9 +322,9 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
 
 
 @formula(outputs=("weight", "share"))
-def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
-                   thickness: FLOAT, base_roughness: FLOAT, base_albedo: COLOR, trapped_albedo: COLOR,
-                   top_roughness: FLOAT) -> (COLOR, COLOR):
+def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mirror: FLOAT, eta: FLOAT,
+                   absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT, base_roughness: FLOAT,
+                   base_albedo: COLOR, trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR):
     """Weight of the base under a coat beyond the view-side Fresnel that the top's layering
     already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
     base reflects first (its albedo E is the closure's own), and the share of it that leaves only after
@@ -344,7 +344,9 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
                    internal reflection, which meets the base beyond the escape cone).
     tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
     diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
-    the native implementation, one node where the formula takes twenty)."""
+    the native implementation, one node where the formula takes twenty). cos_mirror, fresnel_mirror: the view a flat
+    base would be seen at to reflect where this one does, and F there (mirror_view; cos_o and fresnel_o for a flat
+    base): the glossy lobe's escape is taken there."""
     e = o.let("e", o.max(eta, 1.0))
     r_b = o.let("r_b", o.clamp(base_roughness, 0.0, 1.0))
     x = o.let("x", o.max(thickness, 0.0) / o.max(absorption_radius, 1e-6))
@@ -353,9 +355,10 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, absorption_col
     path = o.pow(o.clamp(absorption_color, 0.0, 1.0), x / refracted_cos(o, cos_o, e))
     tau = o.let("tau", o.select(o.gt(x, 0.0), path, o.color(1.0)))
     e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
-    # glossy base
-    F = o.let("F", o.clamp(fresnel_o, 0.0, 1.0))
-    P, T1 = cone_escape(o, cos_o, e, r_b, rough_escape(o, cos_o, F, e, top_roughness))
+    # glossy base: its lobe around the mirror of the refracted view about its own normal (mirror_view), the coat's
+    # escape cone around the coat's
+    F = o.let("F", o.clamp(fresnel_mirror, 0.0, 1.0))
+    P, T1 = cone_escape(o, cos_mirror, e, r_b, rough_escape(o, cos_mirror, F, e, top_roughness))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
     first, later = glossy_bounces(o, E, Et, tau, P, T1, e_out, r_in, r_b, e)
     w_lobe = o.let("w_lobe", first + later)
@@ -464,19 +467,41 @@ def coat_eta(o, top_ior: FLOAT, outside_ior: FLOAT) -> FLOAT:
     return o.max(top_ior / o.max(outside_ior, 1e-4), 1.0)
 
 
+@formula(outputs=("cos_mirror", "fresnel_mirror"))
+def mirror_view(o, cos_o: FLOAT, fresnel_o: FLOAT, incoming: VECTOR, geometric_normal: VECTOR, normal_input: VECTOR,
+                eta: FLOAT) -> (FLOAT, FLOAT):
+    """The outside view cosine at which a flat base under a coat of relative IOR eta would reflect the refracted view
+    where this base, of its own normal (its Normal input: a bump), does, and the coat's Fresnel there: the escape cone
+    stays around the coat's normal (geometric_normal), the base's lobe goes around the mirror of the refracted view
+    ray about the base's normal. A base tilted toward the view sends its lobe nearer the cone's edge or beyond it
+    (total internal reflection: the cosine 0). cos_o and fresnel_o (F(cos_o, eta)) themselves when the Normal input
+    is not connected ((0,0,0)): a constant there, so the renderer folds the rest away and a flat base pays nothing."""
+    n = o.let("n", o.normalize(geometric_normal))
+    c = o.let("c", o.clamp(cos_o, 0.0, 1.0))
+    e = o.let("e", o.max(eta, 1.0))
+    nb = o.let("nb", o.normalize(normal_input))
+    v = o.let("v", o.normalize(incoming))
+    t = o.let("t", (c / e - refracted_cos(o, c, e)) * n - v * (1.0 / e))  # the refracted view ray, downward
+    cm = o.clamp(o.dot(t - (2.0 * o.dot(t, nb)) * nb, n), 0.0, 1.0)
+    cos_m = o.let("cos_m", o.sqrt(o.max(1.0 - e * e * (1.0 - cm * cm), 0.0)))
+    bumped = o.gt(o.length(normal_input), 1e-6)
+    return o.select(bumped, cos_m, cos_o), o.select(bumped, fresnel_dielectric(o, cos_m, e), fresnel_o)
+
+
 @formula(outputs=("weight", "trapped_share"))
-def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, coating: FLOAT, top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT,
-                absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT, base_roughness: FLOAT,
-                base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR, trapped_albedo: COLOR,
-                top_roughness: FLOAT) -> (COLOR, COLOR):
+def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mirror: FLOAT, coating: FLOAT,
+                top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
+                thickness: FLOAT, base_roughness: FLOAT, base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR,
+                trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR):
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
     roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
     topMix = 0 gives exactly the base; and the share of that light that leaves only after further bounces
     on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which the layer
-    hands its base in the situation. fresnel_o = F(cos_o, coat_eta)."""
+    hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror: mirror_view's."""
     r_b = o.max(o.max(base_roughness, base_floor), base_is_diffuse)
-    w, share = coating_weight(o, cos_o, fresnel_o, coat_eta(o, top_ior, outside_ior), absorption_color,
-                              absorption_radius, thickness, r_b, base_albedo, trapped_albedo, top_roughness)
+    w, share = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror, coat_eta(o, top_ior, outside_ior),
+                              absorption_color, absorption_radius, thickness, r_b, base_albedo, trapped_albedo,
+                              top_roughness)
     m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
     weight = o.let("weight", o.mix(o.color(1.0), w, m))
     return weight, o.clamp(m * share * w / o.max(weight, 1e-6), 0.0, 1.0)

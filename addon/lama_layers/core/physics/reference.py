@@ -44,8 +44,9 @@ def _base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorpti
     cos_o = np.asarray(cos_o, float)
     eta = evaluate(F.coat_eta, top_ior=top_ior, outside_ior=outside_ior)
     fresnel_o = evaluate(F.fresnel_dielectric, cos_i=cos_o, eta=np.full(cos_o.shape, eta))
-    return evaluate(F.base_weight, cos_o=cos_o, fresnel_o=fresnel_o, coating=c, top_mix=top_mix, top_ior=top_ior,
-                    outside_ior=outside_ior, absorption_color=absorption_color, absorption_radius=absorption_radius,
+    return evaluate(F.base_weight, cos_o=cos_o, fresnel_o=fresnel_o, cos_mirror=cos_o, fresnel_mirror=fresnel_o,
+                    coating=c, top_mix=top_mix, top_ior=top_ior, outside_ior=outside_ior,
+                    absorption_color=absorption_color, absorption_radius=absorption_radius,
                     thickness=top_thickness, base_roughness=base_roughness, base_floor=floor,
                     base_is_diffuse=float(base_is_diffuse), base_albedo=base_albedo,
                     trapped_albedo=base_albedo if trapped_albedo is None else trapped_albedo,
