@@ -418,7 +418,8 @@ void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geom
     vector nb = normalize(normal_input);
     vector v = normalize(incoming);
     vector t = (((c / e) - lama_refracted_cos(c, e)) * n) - (v * (1.0 / e));
-    float cos_m = sqrt(max(1.0 - ((e * e) * (1.0 - (clamp(dot(t - ((2.0 * dot(t, nb)) * nb), n), 0.0, 1.0) * clamp(dot(t - ((2.0 * dot(t, nb)) * nb), n), 0.0, 1.0)))), 0.0));
+    float cm = clamp(dot(t - ((2.0 * dot(t, nb)) * nb), n), 0.0, 1.0);
+    float cos_m = sqrt(max(1.0 - ((e * e) * (1.0 - (cm * cm))), 0.0));
     cos_mirror_out = (length(normal_input) > 1e-06) ? cos_m : cos_o;
     fresnel_mirror_out = (length(normal_input) > 1e-06) ? lama_fresnel_dielectric(cos_m, e) : fresnel_o;
 }

@@ -482,7 +482,7 @@ def mirror_view(o, cos_o: FLOAT, fresnel_o: FLOAT, incoming: VECTOR, geometric_n
     nb = o.let("nb", o.normalize(normal_input))
     v = o.let("v", o.normalize(incoming))
     t = o.let("t", (c / e - refracted_cos(o, c, e)) * n - v * (1.0 / e))  # the refracted view ray, downward
-    cm = o.clamp(o.dot(t - (2.0 * o.dot(t, nb)) * nb, n), 0.0, 1.0)
+    cm = o.let("cm", o.clamp(o.dot(t - (2.0 * o.dot(t, nb)) * nb, n), 0.0, 1.0))  # its mirror about nb, inside
     cos_m = o.let("cos_m", o.sqrt(o.max(1.0 - e * e * (1.0 - cm * cm), 0.0)))
     bumped = o.gt(o.length(normal_input), 1e-6)
     return o.select(bumped, cos_m, cos_o), o.select(bumped, fresnel_dielectric(o, cos_m, e), fresnel_o)
