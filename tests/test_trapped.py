@@ -129,3 +129,14 @@ def test_06_a_layer_seen_through_its_top():
         lambert = exact.coated_lambert_albedo(mu, eta, 0.4)[:, 0]
         expect = float(np.sum(2 * mu * lambert) / mu.size)
         assert abs(got[1] - expect) < 0.01, (surface, coat, got, expect)
+
+
+def test_05_retro_reflection_reads_the_lobes_tail():
+    """What the truth furnace's highlight probe reads at a view theta is the lobe 2 theta from its mirror
+    direction. There the walk's first lobe is lighter than one GGX of alpha eta (the refracted lobe's tail is
+    the inside GGX's, compressed by Snell's law), and the walk's whole is lighter than the shipped two lobes:
+    the probe's OSL-over-truth ratios above 1 at oblique views are a heavy tail, not a high peak."""
+    for eta in (1.5, 2.5):
+        first, whole = trapped.retro(eta, 0.3, views=(0.0, 10.0, 40.0), paths=3000, seed=4).T
+        assert abs(first[1] - 1.0) < 0.1 and abs(whole[1] - 1.0) < 0.1, (first, whole)  # near the peak: alike
+        assert first[2] < 0.85 and whole[2] < 0.85, (first, whole)  # measured 0.72 / 0.59 (IOR 1.5), 0.59 / 0.60

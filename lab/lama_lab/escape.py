@@ -222,11 +222,8 @@ def model_weight(cos_o, eta, roughness, metal=None, albedo=None):
     else:
         E = Et = np.asarray(albedo, float)
     fo = evaluate(F.fresnel_dielectric, cos_i=np.float64(cos_o), eta=np.float64(eta))
-    w, _share = evaluate(F.coating_weight, cos_o=np.float64(cos_o), fresnel_o=fo, cos_mirror=np.float64(cos_o),
-                         fresnel_mirror=fo, eta=np.float64(eta),
-                         absorption_color=np.ones(3), absorption_radius=np.float64(1.0), thickness=np.float64(0.0),
-                         base_roughness=np.float64(roughness), base_albedo=E, trapped_albedo=Et,
-                         top_roughness=np.float64(0.0))
+    w = R.base_weight("SMOOTH_COATING", np.float64(cos_o), top_ior=float(eta), base_roughness=float(roughness),
+                      base_albedo=E, trapped_albedo=Et)
     return np.asarray(w), float(fo)
 
 

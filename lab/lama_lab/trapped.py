@@ -9,7 +9,7 @@ alpha and the share of light in the later one, against ``formulas.trapped_alpha`
 layer hands its base (``formulas.base_weight``'s second output); ``tests/test_trapped.py`` checks them on a
 few points.
 
-    python -m lama_lab.trapped [--paths N]
+    python -m lama_lab.trapped [--paths N] [--retro]
 """
 
 import sys
@@ -70,9 +70,36 @@ def share(eta, roughness, theta_o, paths=3000, seed=0):
     return later / (first + later), np.asarray(model)
 
 
+def retro(eta, roughness, views=(0.0, 10.0, 20.0, 30.0, 40.0, 50.0), paths=6000, seed=0):
+    """Retro-reflection (light at the view, f(v, v) cos) over views: what the truth furnace's highlight probe
+    reads ring by ring, which at view theta is the lobe 2 theta from its mirror direction -- its tail, not its
+    peak. Returns (first, whole) per view: the walk's first lobe over one GGX of alpha eta, and the walk's
+    whole over the shipped two lobes (alpha eta, and trapped_alpha's with the walk's later share); single-
+    scatter GGX, each ratio normalised at the first view (> 1: the walk is heavier there than the model)."""
+    s = slab(eta, roughness)
+    a1 = min(roughness**2 * eta, 1.0)
+    a2 = float(evaluate(F.trapped_alpha, seen_alpha=a1))
+    out = []
+    for v in views:
+        e = st.brdf_cos(s, st.in_plane(v), st.in_plane(np.array([v])), paths, seed, split_base=True)
+        first, later = float(e.mean.mean()), float(e.later.mean())
+        g1, g2 = ggx_slice(v, np.array([v]), a1)[0], ggx_slice(v, np.array([v]), a2)[0]
+        share = later / (first + later)
+        out.append((first / g1, (first + later) / ((1.0 - share) * g1 + share * g2)))
+    out = np.array(out)
+    return out / out[0]
+
+
 def _main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     paths = int(argv[argv.index("--paths") + 1]) if "--paths" in argv else 3000
+    if "--retro" in argv:
+        print("eta  rough | retro-reflection at views 0-50 deg, walk over model, normalised at 0: "
+              "first lobe over alpha eta / whole over the two lobes")
+        for eta in (1.5, 2.5):
+            r = retro(eta, 0.3, paths=2 * paths)
+            print(f"{eta:3.1f}  0.30  {np.round(r[:, 0], 2)} / {np.round(r[:, 1], 2)}", flush=True)
+        return
     print("eta  rough  view | alpha: first  later  model(later) | share (R,G,B): walk / model")
     for eta in (1.5, 2.0, 2.5, 3.0):
         for r in (0.2, 0.3, 0.45, 0.6):

@@ -14,6 +14,11 @@ from .ops import COLOR, FLOAT, VECTOR, formula
 ETA_EPS = 1e-4
 
 
+def _connected(o, v):
+    """1 where a Normal input is connected: an unconnected one reads (0,0,0) (a constant, which folds)."""
+    return o.gt(o.length(v), 1e-6)
+
+
 @formula
 def lerp(o, a: FLOAT, b: FLOAT, t: FLOAT) -> FLOAT:
     """(1 - t) a + t b."""
@@ -484,7 +489,7 @@ def mirror_view(o, cos_o: FLOAT, fresnel_o: FLOAT, incoming: VECTOR, geometric_n
     t = o.let("t", (c / e - refracted_cos(o, c, e)) * n - v * (1.0 / e))  # the refracted view ray, downward
     cm = o.let("cm", o.clamp(o.dot(t - (2.0 * o.dot(t, nb)) * nb, n), 0.0, 1.0))  # its mirror about nb, inside
     cos_m = o.let("cos_m", o.sqrt(o.max(1.0 - e * e * (1.0 - cm * cm), 0.0)))
-    bumped = o.gt(o.length(normal_input), 1e-6)
+    bumped = _connected(o, normal_input)
     return o.select(bumped, cos_m, cos_o), o.select(bumped, fresnel_dielectric(o, cos_m, e), fresnel_o)
 
 
@@ -537,7 +542,7 @@ def layer_albedo(o, top_mix: FLOAT, top_ior: FLOAT, top_albedo: COLOR, base_albe
 @formula
 def shading_normal(o, normal_input: VECTOR, geometric_normal: VECTOR) -> VECTOR:
     """A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0))."""
-    return o.select(o.gt(o.length(normal_input), 1e-6), o.normalize(normal_input), geometric_normal)
+    return o.select(_connected(o, normal_input), o.normalize(normal_input), geometric_normal)
 
 
 @formula
@@ -556,7 +561,7 @@ def seen_normal(o, base_normal: VECTOR, geometric_normal: VECTOR, view_eta: FLOA
     by (1 - 1/eta) d, as if the base's normal were tilted so. Unchanged without a coat or a bump."""
     tilted = o.normalize(base_normal + (1.0 - 1.0 / o.max(view_eta, 1.0)) *
                          (o.normalize(above_normal) - geometric_normal))
-    bumpy = o.gt(o.length(above_normal), 1e-6)
+    bumpy = _connected(o, above_normal)
     coated = o.gt(view_eta, 1.0 + ETA_EPS)
     return o.select(coated, o.select(bumpy, tilted, base_normal), base_normal)
 
