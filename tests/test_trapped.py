@@ -131,7 +131,7 @@ def test_06_a_layer_seen_through_its_top():
         assert abs(got[1] - expect) < 0.01, (surface, coat, got, expect)
 
 
-def test_05_retro_reflection_reads_the_lobes_tail():
+def test_07_retro_reflection_reads_the_lobes_tail():
     """What the truth furnace's highlight probe reads at a view theta is the lobe 2 theta from its mirror
     direction. There the walk's first lobe is lighter than one GGX of alpha eta (the refracted lobe's tail is
     the inside GGX's, compressed by Snell's law), and the walk's whole is lighter than the shipped two lobes:
