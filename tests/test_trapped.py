@@ -39,7 +39,7 @@ def test_02_share_matches_the_walk(eta, roughness, view):
 def test_03_later_lobe_is_twice_as_wide(eta, roughness, view):
     """The walk's first lobe has the seen alpha (alpha eta) and the later one trapped_alpha's, within 25 %."""
     first, later = trapped.lobes(eta, roughness, view, paths=1500, seed=2)
-    seen = min(roughness**2 * eta, 1.0)
+    seen = trapped.seen_alpha(eta, roughness)
     model = float(evaluate(F.trapped_alpha, seen_alpha=seen))
     assert abs(first / seen - 1.0) <= 0.25, (first, seen)
     assert abs(later / model - 1.0) <= 0.25, (later, model)

@@ -48,6 +48,11 @@ def fit_alpha(theta_o, values):
     return float(ALPHAS[int(np.argmin(err))])
 
 
+def seen_alpha(eta, roughness):
+    """The first lobe's alpha the conductor draws under a clear coat of IOR eta (formulas.seen_alpha, no floor)."""
+    return float(evaluate(F.seen_alpha, roughness=roughness, roughness_floor=0.0, view_eta=eta))
+
+
 def slab(eta, roughness):
     return st.Slab(coats=(st.Coat(ior=eta),), base=st.Conductor(roughness=roughness))
 
@@ -77,7 +82,7 @@ def retro(eta, roughness, views=(0.0, 10.0, 20.0, 30.0, 40.0, 50.0), paths=6000,
     whole over the shipped two lobes (alpha eta, and trapped_alpha's with the walk's later share); single-
     scatter GGX, each ratio normalised at the first view (> 1: the walk is heavier there than the model)."""
     s = slab(eta, roughness)
-    a1 = min(roughness**2 * eta, 1.0)
+    a1 = seen_alpha(eta, roughness)
     a2 = float(evaluate(F.trapped_alpha, seen_alpha=a1))
     out = []
     for v in views:
@@ -105,7 +110,7 @@ def _main(argv=None):
         for r in (0.2, 0.3, 0.45, 0.6):
             for view in (0.0, 30.0, 55.0):
                 first, later = lobes(eta, r, view, paths)
-                model = float(evaluate(F.trapped_alpha, seen_alpha=min(r * r * eta, 1.0)))
+                model = float(evaluate(F.trapped_alpha, seen_alpha=seen_alpha(eta, r)))
                 walk, ms = share(eta, r, view, paths)
                 print(f"{eta:3.1f}  {r:4.2f}  {view:4.0f} | {first:.3f}  {later:.3f}  {model:.3f} | "
                       f"{np.round(walk, 3)} / {np.round(ms, 3)}", flush=True)
