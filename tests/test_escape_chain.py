@@ -8,6 +8,7 @@ import pytest
 from lama_lab import escape_chain as EC
 from lama_lab import stochastic as S
 from lama_layers.core.physics import formulas as F
+from lama_layers.core.physics import reference as R
 from lama_layers.core.physics.ops import evaluate
 
 pytestmark = pytest.mark.unit
@@ -52,3 +53,48 @@ def test_02_without_an_interface_the_chain_is_the_bare_metal():
     own = evaluate(F.multiscatter_fresnel, fresnel=f0, alpha=evaluate(F.alpha, roughness=0.3))
     expect = evaluate(F.fresnel_conductor, cos_i=mu, n=n, k=k) * own
     np.testing.assert_allclose(got, expect, rtol=1e-9, atol=1e-12)
+
+
+def test_04_the_split_is_the_layers_own():
+    """split_parts splits the chain's base light as the layer hands it to the conductor: the two parts and the
+    top's Fresnel add up to the chain's albedo, and the later part's share is reference.trapped_share's."""
+    slab = S.Slab((S.Coat(ior=2.0),), S.Conductor(*EC.GOLD, 0.4))
+    mu = np.array(EC.METAL_COS)
+    first, later = EC.split_parts(slab, mu)
+    top = evaluate(F.fresnel_dielectric, cos_i=mu, eta=np.full(mu.shape, 2.0))[:, None]
+    np.testing.assert_allclose(first + later + top, EC.albedo(slab, mu), rtol=0, atol=1e-12)
+    assert np.all(first > 0) and np.all(later > 0)
+    E, Et = R.conductor_albedos_under(*(np.array(v) for v in EC.GOLD), 2.0)
+    share = R.trapped_share("ROUGH_COATING", mu, top_ior=2.0, base_roughness=0.4, base_albedo=E, trapped_albedo=Et,
+                            top_roughness=0.0)
+    np.testing.assert_allclose(later / (first + later), share, rtol=1e-9)
+    assert np.all(np.diff(share[:, 0]) > 0), "the more oblique the view, the more of the light the coat traps"
+
+
+def test_05_the_split_walk_adds_up_and_leaves_like_the_table():
+    """The walk split by base visits, gold 0.3 under a clear IOR-2 coat at 0 and 50 degrees: its two parts and the
+    top's Fresnel are the unsplit walk's albedo (stochastic.albedo_grid), and what leaves after the first visit,
+    over (1 - F) and the metal's albedo at the refracted angle, is escape.escape's integral T1 (measured within
+    0.012 on METALS of roughness 0.2-0.3; at 0.4-0.5 the walk's is 0.01-0.025 lower, the metal's own multiple
+    scattering leaving wider). Smoother bases are refused (the exit directions cannot resolve their lobe)."""
+    from lama_lab import escape as X
+
+    case = ("gold", 2.0, 0.3)
+    cos_o = (1.0, 0.643)
+    wf, wl, mf, ml = EC.split_walk(3000, (case,), cos_o)
+    slab = S.Slab((S.Coat(ior=2.0),), S.Conductor(*EC.GOLD, 0.3))
+    mu = np.array(cos_o)
+    top = evaluate(F.fresnel_dielectric, cos_i=mu, eta=np.full(2, 2.0))[:, None]
+    whole = S.albedo_grid([slab], cos_o, paths=8000).mean[0]
+    np.testing.assert_allclose(wf[0] + wl[0] + top, whole, rtol=0, atol=0.012)
+    np.testing.assert_allclose(mf[0] + ml[0] + top, EC.albedo(slab, mu), rtol=0, atol=1e-12)
+    n, k = (np.array(v) for v in EC.GOLD)
+    mu_t = evaluate(F.refracted_cos, cos_o=mu, eta=np.full(2, 2.0))
+    bare = evaluate(F.fresnel_conductor, cos_i=mu_t, n=n / 2.0, k=k / 2.0) * evaluate(
+        F.multiscatter_fresnel, fresnel=evaluate(F.conductor_albedo, n=n / 2.0, k=k / 2.0, tint=np.ones(3)),
+        alpha=evaluate(F.alpha, roughness=0.3))
+    t1_walk = wf[0, :, 0] / ((1.0 - top[:, 0]) * bare[:, 0])
+    t1_table = np.array([X.escape(np.sqrt(1.0 - c * c), 0.3, 2.0)[0] for c in cos_o])
+    np.testing.assert_allclose(t1_walk, t1_table, rtol=0, atol=0.012)
+    with pytest.raises(ValueError, match="roughness >= 0.2"):
+        EC.split_walk(10, (("gold", 1.5, 0.1),), (1.0,))

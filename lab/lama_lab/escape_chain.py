@@ -15,6 +15,8 @@ angle, M its own multi-GGX darkening (``multiscatter_fresnel``: what the closure
 and that the shipped ESCAPE_TRAP is the fit.
 
     PYTHONPATH=addon:lab python -m lama_lab.escape_chain    (the chain's errors, and ESCAPE_TRAP refitted)
+    PYTHONPATH=addon:lab python -m lama_lab.escape_chain --split [--paths N]   (first and later light, chain
+        against the walk split by base visits, on METALS of roughness >= 0.2: about 10 min at 3000 paths)
 """
 
 import numpy as np
@@ -24,7 +26,7 @@ from lama_layers.core.physics import formulas as F
 from lama_layers.core.physics import reference as R
 from lama_layers.core.physics.ops import evaluate
 
-from . import escape
+from . import escape, trapped
 from . import stochastic as S
 
 GOLD = presets.conductor("gold")
@@ -96,13 +98,76 @@ def fit_trap(walk, start=None, iterations=40):
                                 start if start is not None else F.ESCAPE_TRAP, iterations)
 
 
+def split_parts(slab, cos_o):
+    """Rough Coating's light from the base of ``slab`` (a metal under one smooth coat) at cos_o (M,), split as the
+    layer splits it: (what leaves after the base's first visit, what leaves after further visits), (M, 3) each --
+    the base's share of ``albedo`` divided by the share the layer hands its base (``reference.trapped_share``)."""
+    coat, base = slab.coats[0], slab.base
+    mu = np.asarray(cos_o, float)
+    top = evaluate(F.fresnel_dielectric, cos_i=mu, eta=np.full(mu.shape, coat.ior))[..., None]
+    E, Et = R.conductor_albedos_under(np.array(base.n), np.array(base.k), coat.ior)
+    share = R.trapped_share("ROUGH_COATING", mu, top_ior=coat.ior, base_roughness=base.roughness, base_albedo=E,
+                            trapped_albedo=Et, top_roughness=0.0)
+    light = albedo(slab, mu) - top
+    return light * (1.0 - share), light * share
+
+
+# The split walk's exit directions (trapped.HEMISPHERE, 600 points) resolve a base's lobe from roughness 0.2 up: there
+# the split's sum is within 0.007 of metal_walk()'s albedo, at roughness 0.1 (GGX alpha 0.01) 0.3 off.
+SPLIT_MIN_ROUGHNESS = 0.2
+
+
+def split_walk(paths=3000, cases=None, cos_o=METAL_COS):
+    """The walk split by base visits (``stochastic.brdf_cos(split_base=True)`` over ``trapped.HEMISPHERE``) against
+    split_parts, at each case (METALS of roughness >= SPLIT_MIN_ROUGHNESS by default) and view: (walk first, walk
+    later, chain first, chain later), (cases, views, RGB) each. Deterministic; about 3 s per point at 3000 paths
+    on the project's machine."""
+    if cases is None:
+        cases = tuple(c for c in METALS if c[2] >= SPLIT_MIN_ROUGHNESS)
+    rough = [c for c in cases if c[2] < SPLIT_MIN_ROUGHNESS]
+    if rough:
+        raise ValueError(f"split_walk cannot resolve a base smoother than roughness {SPLIT_MIN_ROUGHNESS} with its "
+                         f"600 exit directions: {rough}; give cases of roughness >= {SPLIT_MIN_ROUGHNESS}")
+    shape = (len(cases), len(cos_o), 3)
+    out = [np.zeros(shape) for _ in range(4)]
+    for i, (metal, eta, r) in enumerate(cases):
+        slab = S.Slab(coats=(S.Coat(ior=eta),), base=S.Conductor(*presets.conductor(metal), r))
+        for j, c in enumerate(cos_o):
+            wo = np.array([np.sqrt(max(1.0 - c * c, 0.0)), 0.0, c])
+            e = S.brdf_cos(slab, wo, trapped.HEMISPHERE, paths, 0, split_base=True)
+            out[0][i, j] = (e.mean * trapped.HEMISPHERE_W[:, None]).sum(axis=0)
+            out[1][i, j] = (e.later * trapped.HEMISPHERE_W[:, None]).sum(axis=0)
+        first, later = split_parts(slab, np.array(cos_o))
+        out[2][i], out[3][i] = first, later
+    return tuple(out)
+
+
 def summary(e):
     """(mean |error|, mean |error| at the first five views, max |error|) of an errors() array (for the reference
     table those are 0-75 degrees)."""
     return float(np.abs(e).mean()), float(np.abs(e[:, :5]).mean()), float(np.abs(e).max())
 
 
+def _print_split(paths):
+    cases = tuple(c for c in METALS if c[2] >= SPLIT_MIN_ROUGHNESS)
+    wf, wl, mf, ml = split_walk(paths, cases)
+    print("metal  IOR  rough | red, views", np.round(np.degrees(np.arccos(METAL_COS))), "| first: chain - walk | "
+          "later: chain - walk")
+    for i, (metal, eta, r) in enumerate(cases):
+        print(f"{metal:6s} {eta:3.1f}  {r:3.1f} | {np.round(mf[i, :, 0] - wf[i, :, 0], 3)} | "
+              f"{np.round(ml[i, :, 0] - wl[i, :, 0], 3)}", flush=True)
+    w = METAL_WEIGHTS[None, :, None]
+    for name, d in (("first", mf - wf), ("later", ml - wl), ("sum", mf + ml - wf - wl)):
+        print(f"{name}: weighted rms {np.sqrt(np.mean(w * d**2)):.4f}, mean signed per view "
+              f"{np.round(d.mean(axis=(0, 2)), 4)}")
+
+
 if __name__ == "__main__":
+    import sys
+
+    if "--split" in sys.argv:
+        _print_split(int(sys.argv[sys.argv.index("--paths") + 1]) if "--paths" in sys.argv else 3000)
+        sys.exit()
     print("reference table's metals, chain mean / 0-75 / max", np.round(summary(errors(S.reference_table())), 4))
     walk = metal_walk()
     for label, trap in (("shipped ", F.ESCAPE_TRAP), ("refitted", tuple(round(float(x), 4) for x in fit_trap(walk)))):
