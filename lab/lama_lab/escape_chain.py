@@ -101,7 +101,8 @@ def fit_trap(walk, start=None, iterations=40):
 def split_parts(slab, cos_o):
     """Rough Coating's light from the base of ``slab`` (a metal under one smooth coat) at cos_o (M,), split as the
     layer splits it: (what leaves after the base's first visit, what leaves after further visits), (M, 3) each --
-    the base's share of ``albedo`` divided by the share the layer hands its base (``reference.trapped_share``)."""
+    the base's light in ``albedo`` (the top's Fresnel taken off) split by the share the layer hands its base
+    (``reference.trapped_share``)."""
     coat, base = slab.coats[0], slab.base
     mu = np.asarray(cos_o, float)
     top = evaluate(F.fresnel_dielectric, cos_i=mu, eta=np.full(mu.shape, coat.ior))[..., None]
@@ -115,15 +116,15 @@ def split_parts(slab, cos_o):
 # The split walk's exit directions (trapped.HEMISPHERE, 600 points) resolve a base's lobe from roughness 0.2 up: there
 # the split's sum is within 0.007 of metal_walk()'s albedo, at roughness 0.1 (GGX alpha 0.01) 0.3 off.
 SPLIT_MIN_ROUGHNESS = 0.2
+SPLIT_CASES = tuple(c for c in METALS if c[2] >= SPLIT_MIN_ROUGHNESS)
 
 
 def split_walk(paths=3000, cases=None, cos_o=METAL_COS):
     """The walk split by base visits (``stochastic.brdf_cos(split_base=True)`` over ``trapped.HEMISPHERE``) against
-    split_parts, at each case (METALS of roughness >= SPLIT_MIN_ROUGHNESS by default) and view: (walk first, walk
-    later, chain first, chain later), (cases, views, RGB) each. Deterministic; about 3 s per point at 3000 paths
-    on the project's machine."""
-    if cases is None:
-        cases = tuple(c for c in METALS if c[2] >= SPLIT_MIN_ROUGHNESS)
+    split_parts, at each case (SPLIT_CASES by default: METALS of roughness >= SPLIT_MIN_ROUGHNESS) and view: (walk
+    first, walk later, chain first, chain later), (cases, views, RGB) each. Deterministic; about 3 s per point at
+    3000 paths on the project's machine."""
+    cases = SPLIT_CASES if cases is None else cases
     rough = [c for c in cases if c[2] < SPLIT_MIN_ROUGHNESS]
     if rough:
         raise ValueError(f"split_walk cannot resolve a base smoother than roughness {SPLIT_MIN_ROUGHNESS} with its "
@@ -149,11 +150,10 @@ def summary(e):
 
 
 def _print_split(paths):
-    cases = tuple(c for c in METALS if c[2] >= SPLIT_MIN_ROUGHNESS)
-    wf, wl, mf, ml = split_walk(paths, cases)
+    wf, wl, mf, ml = split_walk(paths)
     print("metal  IOR  rough | red, views", np.round(np.degrees(np.arccos(METAL_COS))), "| first: chain - walk | "
           "later: chain - walk")
-    for i, (metal, eta, r) in enumerate(cases):
+    for i, (metal, eta, r) in enumerate(SPLIT_CASES):
         print(f"{metal:6s} {eta:3.1f}  {r:3.1f} | {np.round(mf[i, :, 0] - wf[i, :, 0], 3)} | "
               f"{np.round(ml[i, :, 0] - wl[i, :, 0], 3)}", flush=True)
     w = METAL_WEIGHTS[None, :, None]
