@@ -82,7 +82,7 @@ def test_05_the_split_walk_adds_up_and_leaves_like_the_table():
     case = ("gold", 2.0, 0.3)
     cos_o = (1.0, 0.643)
     wf, wl, mf, ml = EC.split_walk(3000, (case,), cos_o)
-    slab = S.Slab((S.Coat(ior=2.0),), S.Conductor(*EC.GOLD, 0.3))
+    slab = EC.metal_slab(*case)
     mu = np.array(cos_o)
     top = evaluate(F.fresnel_dielectric, cos_i=mu, eta=np.full(2, 2.0))[:, None]
     whole = S.albedo_grid([slab], cos_o, paths=8000).mean[0]

@@ -74,9 +74,13 @@ _EDGES = np.radians(np.r_[0.0, 0.5 * (_THETA[1:] + _THETA[:-1]), 90.0])
 METAL_WEIGHTS = np.diff(np.sin(_EDGES) ** 2)
 
 
+def metal_slab(metal, eta, roughness):
+    """A preset metal of this roughness under one smooth clear coat of IOR eta."""
+    return S.Slab(coats=(S.Coat(ior=eta),), base=S.Conductor(*presets.conductor(metal), roughness))
+
+
 def metal_slabs():
-    return [S.Slab(coats=(S.Coat(ior=eta),), base=S.Conductor(*presets.conductor(metal), r))
-            for metal, eta, r in METALS]
+    return [metal_slab(*c) for c in METALS]
 
 
 def metal_walk(paths=METAL_PATHS):
@@ -120,10 +124,9 @@ SPLIT_CASES = tuple(c for c in METALS if c[2] >= SPLIT_MIN_ROUGHNESS)
 
 
 def split_walk(paths=3000, cases=None, cos_o=METAL_COS):
-    """The walk split by base visits (``stochastic.brdf_cos(split_base=True)`` over ``trapped.HEMISPHERE``) against
-    split_parts, at each case (SPLIT_CASES by default: METALS of roughness >= SPLIT_MIN_ROUGHNESS) and view: (walk
-    first, walk later, chain first, chain later), (cases, views, RGB) each. Deterministic; about 3 s per point at
-    3000 paths on the project's machine."""
+    """The walk split by base visits (``trapped.split_albedo``) against split_parts, at each case (SPLIT_CASES by
+    default: METALS of roughness >= SPLIT_MIN_ROUGHNESS) and view: (walk first, walk later, chain first, chain later),
+    (cases, views, RGB) each. Deterministic; about 3 s per point at 3000 paths on the project's machine."""
     cases = SPLIT_CASES if cases is None else cases
     rough = [c for c in cases if c[2] < SPLIT_MIN_ROUGHNESS]
     if rough:
@@ -131,13 +134,11 @@ def split_walk(paths=3000, cases=None, cos_o=METAL_COS):
                          f"600 exit directions: {rough}; give cases of roughness >= {SPLIT_MIN_ROUGHNESS}")
     shape = (len(cases), len(cos_o), 3)
     out = [np.zeros(shape) for _ in range(4)]
-    for i, (metal, eta, r) in enumerate(cases):
-        slab = S.Slab(coats=(S.Coat(ior=eta),), base=S.Conductor(*presets.conductor(metal), r))
+    for i, case in enumerate(cases):
+        slab = metal_slab(*case)
         for j, c in enumerate(cos_o):
             wo = np.array([np.sqrt(max(1.0 - c * c, 0.0)), 0.0, c])
-            e = S.brdf_cos(slab, wo, trapped.HEMISPHERE, paths, 0, split_base=True)
-            out[0][i, j] = (e.mean * trapped.HEMISPHERE_W[:, None]).sum(axis=0)
-            out[1][i, j] = (e.later * trapped.HEMISPHERE_W[:, None]).sum(axis=0)
+            out[0][i, j], out[1][i, j] = trapped.split_albedo(slab, wo, paths)
         first, later = split_parts(slab, np.array(cos_o))
         out[2][i], out[3][i] = first, later
     return tuple(out)

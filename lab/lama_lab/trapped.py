@@ -63,12 +63,17 @@ def lobes(eta, roughness, theta_o, paths=3000, seed=0):
     return fit_alpha(theta_o, e.mean.mean(axis=1)), fit_alpha(theta_o, e.later.mean(axis=1))
 
 
+def split_albedo(s, omega_o, paths=3000, seed=0):
+    """(what leaves after the base's first visit, what leaves after further visits) of slab s seen from omega_o,
+    RGB each: the walk split by base visits, integrated over HEMISPHERE."""
+    e = st.brdf_cos(s, omega_o, HEMISPHERE, paths, seed, split_base=True)
+    return (e.mean * HEMISPHERE_W[:, None]).sum(axis=0), (e.later * HEMISPHERE_W[:, None]).sum(axis=0)
+
+
 def share(eta, roughness, theta_o, paths=3000, seed=0):
     """(walk, model) share of the base's light that leaves after later visits, RGB each."""
     s = slab(eta, roughness)
-    e = st.brdf_cos(s, st.in_plane(theta_o), HEMISPHERE, paths, seed, split_base=True)
-    first = (e.mean * HEMISPHERE_W[:, None]).sum(axis=0)
-    later = (e.later * HEMISPHERE_W[:, None]).sum(axis=0)
+    first, later = split_albedo(s, st.in_plane(theta_o), paths, seed)
     returned, trapped = R.conductor_albedos_under(s.base.n, s.base.k, eta)
     model = R.trapped_share("SMOOTH_COATING", np.cos(np.radians(theta_o)), top_ior=eta, base_roughness=roughness,
                             base_albedo=returned, trapped_albedo=trapped)
