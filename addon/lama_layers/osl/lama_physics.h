@@ -156,86 +156,68 @@ float lama_fresnel_average(float eta)
     return (max(eta, 1.0) - 1.0) / (4.08567 + (1.00071 * max(eta, 1.0)));
 }
 
-// Where the escape cone's edge and the horizon are, seen from the mirror direction of a view at cos_o refracted
-// into a coat of relative IOR eta >= 1 (theta' inside; the cone's half-angle theta_c, sin theta_c = 1 / eta): the
-// tangents of the half-angles a reflection must turn by to reach the edge -- in the plane of incidence toward it,
-// tan((theta_c - theta') / 2), away from it, tan((theta_c + theta') / 2), across the plane tan(theta_c / 2) -- and
-// to reach the horizon in the plane, tan((90 deg -+ theta') / 2) (across it, tan 45 deg = 1). A facet tilted by t
-// turns the reflection by 2 t, so these are the facet slopes that reach the edge and the horizon.
-// sin(theta_c - theta') = cos_o^2 / (eta (cos theta' + eta cos theta_c sin theta')): no cancellation at grazing,
-// where theta' nears theta_c and the first tangent is 0.
-void lama_cone_edge(float cos_o, float eta, output float t_minus_out, output float t_plus_out, output float t_perp_out, output float h_minus_out, output float h_plus_out)
+// A view at cos_o outside refracted into a coat of relative IOR eta > 1, against the coat's escape cone
+// (half-angle theta_c, sin theta_c = 1 / eta): c2 = cos_o^2, the sine st of the refracted angle theta', the sine
+// and cosine of theta_c - theta' (sin_m, cos_m: how far the refracted ray, or its mirror reflection, is from the
+// cone's edge) and of theta_c + theta' (cos_p, sin_p: the edge on the other side). Both escape shares
+// (escape_in_cone, rough_escape) are taken from these, so a coating weight works them out once. With
+// S = sin theta_o and Q = eta cos theta' = sqrt(eta^2 - 1 + cos_o^2), each is one product away:
+// sin(theta_c - theta') = cos_o^2 / (Q + eta mu_c S) has no cancellation at grazing, where theta' nears theta_c.
+// eta is taken at least 1 + ETA_EPS (Q > 0); the escapes have no interface below that.
+void lama_view_in_coat(float cos_o, float eta, output float c2_out, output float st_out, output float sin_m_out, output float cos_m_out, output float cos_p_out, output float sin_p_out)
 {
-    float e = max(eta, 1.0);
+    float e = max(eta, 1.0001);
     float inv = 1.0 / e;
-    float e2m1 = (e - 1.0) * (e + 1.0);
     float mu_c = lama_critical_cos(e);
     float c = clamp(cos_o, 0.0, 1.0);
-    float st = sqrt((1.0 - c) * (1.0 + c)) * inv;
-    float ct = sqrt(e2m1 + (c * c)) * inv;
-    float sin_a = (inv * ct) + (mu_c * st);
-    float cos_a = (mu_c * ct) - (inv * st);
-    t_minus_out = (c * c) / max((e * (ct + ((e * mu_c) * st))) * ((1.0 + (mu_c * ct)) + (inv * st)), 1e-12);
-    t_plus_out = step(1e-38, cos_a) ? sin_a / (1.0 + cos_a) : (1.0 - cos_a) / max(sin_a, 1e-12);
-    t_perp_out = inv / (1.0 + mu_c);
-    h_minus_out = ct / (1.0 + st);
-    h_plus_out = (1.0 + st) / max(ct, 1e-12);
+    float c2 = c * c;
+    float S = sqrt((1.0 - c) * (1.0 + c));
+    float Q = sqrt(((e - 1.0) * (e + 1.0)) + c2);
+    c2_out = c2;
+    st_out = S * inv;
+    sin_m_out = c2 / (((e * mu_c) * S) + Q);
+    cos_m_out = ((mu_c * inv) * Q) + ((inv * inv) * S);
+    cos_p_out = ((mu_c * inv) * Q) + ((-(inv * inv)) * S);
+    sin_p_out = ((inv * inv) * Q) + ((mu_c * inv) * S);
 }
 
 // Of the GGX lobe (alpha = roughness^2) a base reflects a view ray refracted into a coat of relative IOR eta
-// into, the share P inside the escape cone and the share x near the mirror direction. The facet slopes that keep
-// the reflection inside the cone (cone_edge) are q of GGX's, those that keep it above the horizon q_h
-// (_slopes_within, at s alpha); the directions between, beyond the cone, are the more often masked the rougher
-// the base, so of the light that leaves the base
-//     P = q / (q + (q_h - q) gamma),   gamma = 1 / (1 + c alpha^2 eta^-u),
-// and x = q^m (ESCAPE_FIT = (s, c, u, m)). 1 for a mirror and at eta = 1 (the cone is the hemisphere), about half
-// at grazing, where the mirror direction is on the edge. Against the numerical integral (IOR 1.05-3, roughness
-// 0.05-1, views 0-84 degrees): P within 0.015 on average, 0.14 at most.
+// into, the share P inside the escape cone and the share x near the mirror direction (view_in_coat's angles).
 void lama_escape_in_cone(float cos_o, float roughness, float eta, output float inside_out, output float near_out)
 {
-    float t_minus_3;
-    float t_plus_4;
-    float t_perp_5;
-    float h_minus_6;
-    float h_plus_7;
-    lama_cone_edge(cos_o, eta, t_minus_3, t_plus_4, t_perp_5, h_minus_6, h_plus_7);
+    float c2_3;
+    float st_4;
+    float sin_m_5;
+    float cos_m_6;
+    float cos_p_7;
+    float sin_p_8;
+    lama_view_in_coat(cos_o, eta, c2_3, st_4, sin_m_5, cos_m_6, cos_p_7, sin_p_8);
     float a = lama_alpha(roughness);
     float sa2 = (0.99221521 * a) * a;
-    float q = ((t_perp_5 / sqrt(max(sa2 + (t_perp_5 * t_perp_5), 1e-30))) * 0.5) * ((t_minus_3 / sqrt(max(sa2 + (t_minus_3 * t_minus_3), 1e-30))) + (t_plus_4 / sqrt(max(sa2 + (t_plus_4 * t_plus_4), 1e-30))));
-    inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(max(sa2 + 1.0, 1e-30))) * 0.5) * ((h_minus_6 / sqrt(max(sa2 + (h_minus_6 * h_minus_6), 1e-30))) + (h_plus_7 / sqrt(max(sa2 + (h_plus_7 * h_plus_7), 1e-30))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0;
+    float q = (((1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))))) / sqrt(sa2 + ((1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))))) * (1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0)))))))) * 0.5) * ((sin_m_5 / sqrt((sin_m_5 * sin_m_5) + ((sa2 * (1.0 + cos_m_6)) * (1.0 + cos_m_6)))) + sqrt((1.0 - cos_p_7) / ((1.0 - cos_p_7) + (sa2 * (1.0 + cos_p_7)))));
+    inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_4) / ((1.0 - st_4) + (sa2 * (1.0 + st_4)))) + sqrt((1.0 + st_4) / ((1.0 + st_4) + (sa2 * (1.0 - st_4)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0;
     near_out = (eta > 1.0001) ? pow(q, 2.1373) : 1.0;
 }
 
 // Share of the light inside a coat of relative IOR eta >= 1 and this roughness, heading up along the
 // refraction of an outside direction at cos_o (fresnel_o = F(cos_o, eta)), that the interface lets out
-// at once; exactly 1 - F for a smooth one. A facet transmits a ray within the critical angle theta_c of
-// its normal, so of GGX facets (alpha) a ray at theta' inside meets, about
-//     g(tan theta_c) (g(tan(theta_c - theta')) + g(tan(theta_c + theta'))) / 2,  g(u) = u / sqrt(alpha^2 + u^2),
-// transmit, of the (1 + g(cot theta')) / 2 it can meet at all (at theta' = 0 that is g(tan theta_c)^2 =
-// 1 / (1 + alpha^2 (eta^2 - 1)), the GGX slope disc of radius tan theta_c; about half at the critical
-// angle; all as eta -> 1, where no facet reflects); those that do let out 1 - F, or toward grazing,
-// where they face the ray more squarely than the surface, (1 - F_avg) alpha / (alpha + ROUGH_ESCAPE_FLOOR).
-// Against a random walk over a multiple-scattering GGX microsurface (escape.rough_transmission in
-// lab/lama_lab/escape.py: IOR 1.1-3, roughness 0.1-0.6, views 0-85 degrees): mean |error| 0.014, max 0.11
-// (IOR 1.1, roughness 0.6), where the smooth 1 - F is 0.12 off on average. What it keeps is reflected
-// back toward the base.
+// at once; exactly 1 - F for a smooth one (view_in_coat's angles).
 float lama_rough_escape(float cos_o, float fresnel_o, float eta, float roughness)
 {
+    float c2_9;
+    float st_10;
+    float sin_m_11;
+    float cos_m_12;
+    float cos_p_13;
+    float sin_p_14;
+    lama_view_in_coat(cos_o, eta, c2_9, st_10, sin_m_11, cos_m_12, cos_p_13, sin_p_14);
     float e = max(eta, 1.0001);
+    float e2m1 = (e - 1.0) * (e + 1.0);
     float r = clamp(roughness, 0.0, 1.0);
     float a = r * r;
-    float c = clamp(cos_o, 0.0, 1.0);
-    float c2 = c * c;
-    float e2m1 = max((e * e) - 1.0, 1e-08);
-    float q = e2m1 + c2;
-    float tp = sqrt(max(1.0 - c2, 0.0) / q);
-    float tc = 1.0 / sqrt(e2m1);
-    float tctp = tc * tp;
-    float a2 = a * a;
-    float n_plus = tc + tp;
-    float d_plus = 1.0 - tctp;
+    float a2 = max(a * a, 1e-12);
     float smooth = 1.0 - clamp(fresnel_o, 0.0, 1.0);
-    return ((eta > 1.0001) * (a > 0.0)) ? (((((c2 * (e * e)) / ((e2m1 * q) * n_plus)) / sqrt(max(((a2 * (1.0 + tctp)) * (1.0 + tctp)) + (((c2 * (e * e)) / ((e2m1 * q) * n_plus)) * ((c2 * (e * e)) / ((e2m1 * q) * n_plus))), 1e-30))) + (step(1e-38, d_plus) ? n_plus / sqrt(max(((a2 * d_plus) * d_plus) + (n_plus * n_plus), 1e-30)) : 1.0)) / ((1.0 + (1.0 / sqrt(((a2 * tp) * tp) + 1.0))) * sqrt(1.0 + (a2 * ((e * e) - 1.0))))) * max(smooth, ((1.0 - lama_fresnel_average(e)) * a) / (a + 0.013)) : smooth;
+    return ((eta > 1.0001) * (a > 0.0)) ? (((sin_m_11 / sqrt((sin_m_11 * sin_m_11) + ((a2 * cos_m_12) * cos_m_12))) + (sin_p_14 / sqrt((sin_p_14 * sin_p_14) + ((a2 * max(cos_p_13, 0.0)) * max(cos_p_13, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_9) / (((1.0 - a2) * c2_9) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(e)) * a) / (a + 0.013)) : smooth;
 }
 
 // Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1, seen at
@@ -244,15 +226,22 @@ float lama_rough_escape(float cos_o, float fresnel_o, float eta, float roughness
 // lets out of it, 1 - F(cos_o, eta) when smooth, rough_escape when rough).
 void lama_cone_escape(float cos_o, float eta, float roughness, float through, output float inside_out, output float direct_out)
 {
-    float inside_8;
-    float near_9;
-    lama_escape_in_cone(cos_o, roughness, eta, inside_8, near_9);
-    inside_out = inside_8;
-    direct_out = inside_8 * mix(1.0 - lama_fresnel_average(eta), through, near_9);
+    float c2_15;
+    float st_16;
+    float sin_m_17;
+    float cos_m_18;
+    float cos_p_19;
+    float sin_p_20;
+    lama_view_in_coat(cos_o, eta, c2_15, st_16, sin_m_17, cos_m_18, cos_p_19, sin_p_20);
+    float a = lama_alpha(roughness);
+    float sa2 = (0.99221521 * a) * a;
+    float q = (((1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))))) / sqrt(sa2 + ((1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))))) * (1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0)))))))) * 0.5) * ((sin_m_17 / sqrt((sin_m_17 * sin_m_17) + ((sa2 * (1.0 + cos_m_18)) * (1.0 + cos_m_18)))) + sqrt((1.0 - cos_p_19) / ((1.0 - cos_p_19) + (sa2 * (1.0 + cos_p_19)))));
+    inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0;
+    direct_out = ((eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - lama_fresnel_average(eta), through, (eta > 1.0001) ? pow(q, 2.1373) : 1.0);
 }
 
 // The light a glossy base (this albedo E and roughness) sends out through a coat of relative IOR eta, per unit
-// it reflects first, split into what leaves at its first try and what leaves after further bounces on the base.
+// it reflects first, and the share of it that leaves only after further bounces on the base.
 // Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape).
 // The share 1 - P beyond the cone is totally reflected and goes on bouncing on the base, each bounce turning it
 // by the base's slopes, until it scatters into the cone: escape K = kappa e_out per bounce,
@@ -261,22 +250,27 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 //     trapped = E' K / (1 - E' (r_in + e_out - K)),
 // E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under). The in-cone rest
 // P - T1 returns like the first time and bounces with E, again in the cone or beyond it:
-//     again = E (tau^2 T1 + tau (1 - P) trapped) / (1 - E tau^2 (P - T1)).
-// first = tau^2 T1, later = tau^2 (P - T1) again + tau (1 - P) trapped (tau: the absorption along the
-// refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two and
-// takes later's share of them.
-void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, color e_out, color r_in, float roughness, float eta, output color first_out, output color later_out)
+//     again = E y / (1 - E tau^2 (P - T1)),   y = tau^2 T1 + tau (1 - P) trapped
+// (tau: the absorption along the refracted view ray, once each way; e_out, r_in: diffuse_exchange's). What leaves
+// at the first try is first = tau^2 T1, after further bounces later = tau^2 (P - T1) again + tau (1 - P) trapped;
+// together
+//     light = first + later = y / (1 - E tau^2 (P - T1)),
+// of which later / light = (tau (1 - P) trapped + E tau^2 (P - T1) first) / y leaves later: the series in two
+// divisions, where adding its parts takes twice the nodes.
+void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, color e_out, color r_in, float roughness, float eta, output color light_out, output color later_out)
 {
     color E = clamp(albedo, 0.0, 1.0);
-    color tau2 = tau * tau;
     float a = lama_alpha(clamp(roughness, 0.0, 1.0));
     float z = pow((a * max(eta, 1.0)) * (1.0 + lama_critical_cos(max(eta, 1.0))), 0.7622);
     color K = e_out * ((0.9322 * z) / (z + 0.5156));
     color Et = clamp(trapped_albedo, 0.0, 1.0);
     color trapped = (Et * K) / max(1.0 - (Et * ((r_in + e_out) - K)), 1e-06);
+    color first = (tau * tau) * direct;
     color beyond = (tau * (1.0 - inside)) * trapped;
-    first_out = tau2 * direct;
-    later_out = ((tau2 * (inside - direct)) * ((E * ((tau2 * direct) + beyond)) / max(1.0 - ((E * tau2) * (inside - direct)), 1e-06))) + beyond;
+    color y = first + beyond;
+    color returned = (E * (tau * tau)) * (inside - direct);
+    light_out = y / max(1.0 - returned, 1e-06);
+    later_out = (beyond + (returned * first)) / max(y, 1e-06);
 }
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
@@ -308,25 +302,37 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     float x = max(thickness, 0.0) / max(absorption_radius, 1e-06);
     color E = clamp(base_albedo, 0.0, 1.0);
     color tau = (x > 0.0) ? pow(clamp(absorption_color, 0.0, 1.0), x / lama_refracted_cos(cos_o, e)) : color(1.0);
-    color e_out_10;
-    color r_in_11;
-    lama_diffuse_exchange(e, absorption_color, x, e_out_10, r_in_11);
+    color e_out_21;
+    color r_in_22;
+    lama_diffuse_exchange(e, absorption_color, x, e_out_21, r_in_22);
     float F = clamp(fresnel_mirror, 0.0, 1.0);
-    float inside_12;
-    float direct_13;
-    lama_cone_escape(cos_mirror, e, r_b, lama_rough_escape(cos_mirror, F, e, top_roughness), inside_12, direct_13);
+    float c2_23;
+    float st_24;
+    float sin_m_25;
+    float cos_m_26;
+    float cos_p_27;
+    float sin_p_28;
+    lama_view_in_coat(cos_mirror, e, c2_23, st_24, sin_m_25, cos_m_26, cos_p_27, sin_p_28);
+    float e_2 = max(e, 1.0001);
+    float e2m1 = (e_2 - 1.0) * (e_2 + 1.0);
+    float r = clamp(top_roughness, 0.0, 1.0);
+    float a = r * r;
+    float a2 = max(a * a, 1e-12);
+    float smooth = 1.0 - clamp(F, 0.0, 1.0);
+    float a_2 = lama_alpha(r_b);
+    float sa2 = (0.99221521 * a_2) * a_2;
+    float q = (((1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))))) / sqrt(sa2 + ((1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))))) * (1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0)))))))) * 0.5) * ((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((sa2 * (1.0 + cos_m_26)) * (1.0 + cos_m_26)))) + sqrt((1.0 - cos_p_27) / ((1.0 - cos_p_27) + (sa2 * (1.0 + cos_p_27)))));
     color Et = clamp(trapped_albedo, 0.0, 1.0);
-    color first_14;
-    color later_15;
-    lama_glossy_bounces(E, Et, tau, inside_12, direct_13, e_out_10, r_in_11, r_b, e, first_14, later_15);
-    color w_lobe = first_14 + later_15;
-    color w_diffuse = (tau * e_out_10) / max(1.0 - (Et * r_in_11), 1e-06);
+    color light_29;
+    color later_30;
+    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - lama_fresnel_average(e), ((e > 1.0001) * (a > 0.0)) ? (((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((a2 * cos_m_26) * cos_m_26))) + (sin_p_28 / sqrt((sin_p_28 * sin_p_28) + ((a2 * max(cos_p_27, 0.0)) * max(cos_p_27, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_23) / (((1.0 - a2) * c2_23) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(e_2)) * a) / (a + 0.013)) : smooth, (e > 1.0001) ? pow(q, 2.1373) : 1.0), e_out_21, r_in_22, r_b, e, light_29, later_30);
+    color w_diffuse = (tau * e_out_21) / max(1.0 - (Et * r_in_22), 1e-06);
     float e_clear = (1.0 - lama_fresnel_average(e)) / (e * e);
-    color first_16;
-    color later_17;
-    lama_glossy_bounces(E, Et, 1.0, inside_12, direct_13, e_clear, 1.0 - e_clear, r_b, e, first_16, later_17);
-    weight_out = mix(w_lobe, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
-    share_out = later_17 / max(first_16 + later_17, 1e-06);
+    color light_31;
+    color later_32;
+    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - lama_fresnel_average(e), ((e > 1.0001) * (a > 0.0)) ? (((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((a2 * cos_m_26) * cos_m_26))) + (sin_p_28 / sqrt((sin_p_28 * sin_p_28) + ((a2 * max(cos_p_27, 0.0)) * max(cos_p_27, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_23) / (((1.0 - a2) * c2_23) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(e_2)) * a) / (a + 0.013)) : smooth, (e > 1.0001) ? pow(q, 2.1373) : 1.0), e_clear, 1.0 - e_clear, r_b, e, light_31, later_32);
+    weight_out = mix(light_29, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
+    share_out = later_32;
 }
 
 // Cosine-weighted average of a white GGX lobe's single-scattering albedo (GGX_EAVG_FIT): 1 when smooth,
@@ -431,13 +437,13 @@ void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geom
 // hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror: mirror_view's.
 void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out)
 {
-    color weight_18;
-    color share_19;
-    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness, weight_18, share_19);
+    color weight_33;
+    color share_34;
+    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness, weight_33, share_34);
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
-    color weight = mix(color(1.0), weight_18, m);
+    color weight = mix(color(1.0), weight_33, m);
     weight_out = weight;
-    trapped_share_out = clamp(((m * share_19) * weight_18) / max(weight, 1e-06), 0.0, 1.0);
+    trapped_share_out = (m < 1.0) ? clamp(((m * share_34) * weight_33) / max(weight, 1e-06), 0.0, 1.0) : share_34;
 }
 
 // Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
@@ -456,10 +462,10 @@ float lama_layer_roughness(float top_roughness, float base_roughness, float base
 color lama_layer_albedo(float top_mix, float top_ior, color top_albedo, color base_albedo, color coat_albedo, color absorption_color, float absorption_radius, float thickness)
 {
     float m = clamp(top_mix, 0.0, 1.0);
-    color e_out_20;
-    color r_in_21;
-    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_20, r_in_21);
-    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_20) * e_out_20, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
+    color e_out_35;
+    color r_in_36;
+    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_35, r_in_36);
+    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_35) * e_out_35, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
 }
 
 // A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0)).
@@ -560,11 +566,11 @@ void lama_conductor_fresnel_averages(color n, color k, float mu_c, output color 
 void lama_conductor_albedos(color n, color k, float eta, output color returned_out, output color trapped_out)
 {
     float mu_c = lama_critical_cos(eta);
-    color cone_22;
-    color beyond_23;
-    lama_conductor_fresnel_averages(n, k, mu_c, cone_22, beyond_23);
-    returned_out = mix(cone_22, beyond_23, mu_c * mu_c);
-    trapped_out = beyond_23;
+    color cone_37;
+    color beyond_38;
+    lama_conductor_fresnel_averages(n, k, mu_c, cone_37, beyond_38);
+    returned_out = mix(cone_37, beyond_38, mu_c * mu_c);
+    trapped_out = beyond_38;
 }
 
 // The albedos a coat of absolute IOR ``ior`` (under air) sees its base with in the inter-reflections
@@ -585,14 +591,14 @@ void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float
 {
     color n_rel = conductor_n / max(ior, 0.0001);
     color k_rel = conductor_k / max(ior, 0.0001);
-    color returned_24;
-    color trapped_25;
-    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_24, trapped_25);
+    color returned_39;
+    color trapped_40;
+    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_39, trapped_40);
     float eta_s = lama_relative_ior(max(surface_ior, 1.0), max(ior, 1.0));
     float f_avg = lama_fresnel_average(eta_s);
     float leave = (1.0 - f_avg) / (eta_s * eta_s);
-    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_24 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
-    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_25 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
+    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_39 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
+    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_40 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
 }
 
 // Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2.

@@ -177,59 +177,70 @@ def fresnel_average(o, eta: FLOAT) -> FLOAT:
     return (e - 1.0) / (4.08567 + 1.00071 * e)
 
 
-@formula(outputs=("t_minus", "t_plus", "t_perp", "h_minus", "h_plus"))
-def cone_edge(o, cos_o: FLOAT, eta: FLOAT) -> (FLOAT, FLOAT, FLOAT, FLOAT, FLOAT):
-    """Where the escape cone's edge and the horizon are, seen from the mirror direction of a view at cos_o refracted
-    into a coat of relative IOR eta >= 1 (theta' inside; the cone's half-angle theta_c, sin theta_c = 1 / eta): the
-    tangents of the half-angles a reflection must turn by to reach the edge -- in the plane of incidence toward it,
-    tan((theta_c - theta') / 2), away from it, tan((theta_c + theta') / 2), across the plane tan(theta_c / 2) -- and
-    to reach the horizon in the plane, tan((90 deg -+ theta') / 2) (across it, tan 45 deg = 1). A facet tilted by t
-    turns the reflection by 2 t, so these are the facet slopes that reach the edge and the horizon.
-    sin(theta_c - theta') = cos_o^2 / (eta (cos theta' + eta cos theta_c sin theta')): no cancellation at grazing,
-    where theta' nears theta_c and the first tangent is 0."""
-    e = o.let("e", o.max(eta, 1.0))
+@formula(outputs=("c2", "st", "sin_m", "cos_m", "cos_p", "sin_p"))
+def view_in_coat(o, cos_o: FLOAT, eta: FLOAT) -> (FLOAT, FLOAT, FLOAT, FLOAT, FLOAT, FLOAT):
+    """A view at cos_o outside refracted into a coat of relative IOR eta > 1, against the coat's escape cone
+    (half-angle theta_c, sin theta_c = 1 / eta): c2 = cos_o^2, the sine st of the refracted angle theta', the sine
+    and cosine of theta_c - theta' (sin_m, cos_m: how far the refracted ray, or its mirror reflection, is from the
+    cone's edge) and of theta_c + theta' (cos_p, sin_p: the edge on the other side). Both escape shares
+    (escape_in_cone, rough_escape) are taken from these, so a coating weight works them out once. With
+    S = sin theta_o and Q = eta cos theta' = sqrt(eta^2 - 1 + cos_o^2), each is one product away:
+    sin(theta_c - theta') = cos_o^2 / (Q + eta mu_c S) has no cancellation at grazing, where theta' nears theta_c.
+    eta is taken at least 1 + ETA_EPS (Q > 0); the escapes have no interface below that."""
+    e = o.let("e", o.max(eta, 1.0 + ETA_EPS))
     inv = o.let("inv", 1.0 / e)
-    e2m1 = o.let("e2m1", (e - 1.0) * (e + 1.0))  # eta^2 - 1 without the cancellation near eta = 1
     mu_c = o.let("mu_c", critical_cos(o, e))
     c = o.let("c", o.clamp(cos_o, 0.0, 1.0))
-    st = o.let("st", o.sqrt((1.0 - c) * (1.0 + c)) * inv)
-    ct = o.let("ct", o.sqrt(e2m1 + c * c) * inv)
-    t_minus = c * c / o.max(e * (ct + e * mu_c * st) * (1.0 + mu_c * ct + inv * st), 1e-12)
-    # tan(A / 2) = sin A / (1 + cos A) = (1 - cos A) / sin A, A = theta_c + theta' (up to 180 degrees at eta = 1):
-    # each form where it does not cancel; tan((90 deg + theta') / 2) = (1 + sin theta') / cos theta'
-    sin_a = o.let("sin_a", inv * ct + mu_c * st)
-    cos_a = o.let("cos_a", mu_c * ct - inv * st)
-    t_plus = o.select(o.positive(cos_a), sin_a / (1.0 + cos_a), (1.0 - cos_a) / o.max(sin_a, 1e-12))
-    return t_minus, t_plus, inv / (1.0 + mu_c), ct / (1.0 + st), (1.0 + st) / o.max(ct, 1e-12)
+    c2 = o.let("c2", c * c)
+    S = o.let("S", o.sqrt((1.0 - c) * (1.0 + c)))
+    Q = o.let("Q", o.sqrt((e - 1.0) * (e + 1.0) + c2))
+    k, i2 = mu_c * inv, inv * inv  # cos theta' = Q / eta and sin theta' = S / eta: the 1 / eta goes into these
+    return (c2, S * inv, c2 / o.fma(e * mu_c, S, Q), o.fma(k, Q, i2 * S), o.fma(k, Q, -i2 * S),
+            o.fma(i2, Q, k * S))
 
 
-def _slopes_within(o, sa2, t_minus, t_plus, t_perp):
-    """Share of GGX slopes (alpha^2 = sa2) in the box [-t_minus, t_plus] x [-t_perp, t_perp], from the one-dimensional
-    slope distribution's g(t) = t / sqrt(alpha^2 + t^2); at t_minus = t_plus = t_perp = t exactly the slope disc."""
-    def g(t):
-        return t / o.sqrt(o.max(sa2 + t * t, 1e-30))
-
-    return g(t_perp) * 0.5 * (g(t_minus) + g(t_plus))
+def _slope_share(o, a2, u, w):
+    """Share g = t / sqrt(alpha^2 + t^2) of GGX's one-dimensional slope distribution (a2 = alpha^2) within the slope
+    t = tan(A / 2) of a facet that turns a reflection by A, from u = 1 - cos A and w = 1 + cos A:
+    g^2 = u / (u + a2 w) (where u cancels, A near 0, _in_cone takes sin A instead). u + w = 2, so the denominator
+    is at least 2 a2 > 0 (alpha()'s floor): no guard, which would be a node at every shading point."""
+    return o.sqrt(u / (u + a2 * w))
 
 
 @formula(outputs=("inside", "near"))
 def escape_in_cone(o, cos_o: FLOAT, roughness: FLOAT, eta: FLOAT) -> (FLOAT, FLOAT):
     """Of the GGX lobe (alpha = roughness^2) a base reflects a view ray refracted into a coat of relative IOR eta
-    into, the share P inside the escape cone and the share x near the mirror direction. The facet slopes that keep
-    the reflection inside the cone (cone_edge) are q of GGX's, those that keep it above the horizon q_h
-    (_slopes_within, at s alpha); the directions between, beyond the cone, are the more often masked the rougher
-    the base, so of the light that leaves the base
+    into, the share P inside the escape cone and the share x near the mirror direction (view_in_coat's angles)."""
+    return _in_cone(o, view_in_coat(o, cos_o, eta), roughness, eta)
+
+
+def _in_cone(o, view, roughness, eta):
+    """escape_in_cone from view_in_coat's angles. A facet tilted by t turns the reflection by 2 t, so the slopes
+    that keep the reflection inside the cone are those within the half-angles to its edge: in the plane of
+    incidence toward it (theta_c - theta') / 2, away from it (theta_c + theta') / 2, across the plane theta_c / 2;
+    q of GGX's (a box of slopes, each side's share from the one-dimensional slope distribution, at s alpha), and q_h
+    within the half-angles to the horizon ((90 deg -+ theta') / 2 in the plane, 45 deg across). The directions
+    between, beyond the cone, are the more often masked the rougher the base, so of the light that leaves the base
         P = q / (q + (q_h - q) gamma),   gamma = 1 / (1 + c alpha^2 eta^-u),
     and x = q^m (ESCAPE_FIT = (s, c, u, m)). 1 for a mirror and at eta = 1 (the cone is the hemisphere), about half
     at grazing, where the mirror direction is on the edge. Against the numerical integral (IOR 1.05-3, roughness
     0.05-1, views 0-84 degrees): P within 0.015 on average, 0.14 at most."""
     s, cg, u, m = ESCAPE_FIT
-    t_minus, t_plus, t_perp, h_minus, h_plus = cone_edge(o, cos_o, eta)
+    _c2, st, sin_m, cos_m, cos_p, _sin_p = view
+    e = o.max(eta, 1.0)
     a = o.let("a", alpha(o, roughness))
     sa2 = o.let("sa2", (s * s) * a * a)
-    q = o.let("q", _slopes_within(o, sa2, t_minus, t_plus, t_perp))
-    beyond = o.max(_slopes_within(o, sa2, h_minus, h_plus, 1.0) - q, 0.0)
-    gamma = 1.0 / (1.0 + cg * a * a * o.pow(o.max(eta, 1.0), -u))
+    # toward the edge tan((theta_c - theta') / 2) = sin_m / (1 + cos_m), 0 at grazing: from the sine (cos_m > 0)
+    g_minus = sin_m / o.sqrt(sin_m * sin_m + sa2 * (1.0 + cos_m) * (1.0 + cos_m))
+    # across the plane tan(theta_c / 2) = 1 / (eta (1 + mu_c)); the horizon across it at tan 45 deg = 1
+    t_perp = 1.0 / (e * (1.0 + critical_cos(o, e)))
+    g_plus = _slope_share(o, sa2, 1.0 - cos_p, 1.0 + cos_p)
+    q = o.let("q", t_perp / o.sqrt(sa2 + t_perp * t_perp) * 0.5 * (g_minus + g_plus))
+    # the horizon in the plane: cos(90 deg -+ theta') = +-sin theta'
+    below, above = 1.0 - st, 1.0 + st
+    horizon = 1.0 / o.sqrt(sa2 + 1.0) * 0.5 * (_slope_share(o, sa2, below, above) + _slope_share(o, sa2, above, below))
+    beyond = o.max(horizon - q, 0.0)
+    gamma = 1.0 / (1.0 + cg * a * a * o.pow(e, -u))
     interface = o.gt(eta, 1.0 + ETA_EPS)
     return o.select(interface, q / o.max(q + beyond * gamma, 1e-9), 1.0), o.select(interface, o.pow(q, m), 1.0)
 
@@ -243,39 +254,35 @@ ROUGH_ESCAPE_FLOOR = 0.013
 def rough_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     """Share of the light inside a coat of relative IOR eta >= 1 and this roughness, heading up along the
     refraction of an outside direction at cos_o (fresnel_o = F(cos_o, eta)), that the interface lets out
-    at once; exactly 1 - F for a smooth one. A facet transmits a ray within the critical angle theta_c of
-    its normal, so of GGX facets (alpha) a ray at theta' inside meets, about
+    at once; exactly 1 - F for a smooth one (view_in_coat's angles)."""
+    return _rough_escape(o, view_in_coat(o, cos_o, eta), fresnel_o, eta, roughness)
+
+
+def _rough_escape(o, view, fresnel_o, eta, roughness):
+    """rough_escape from view_in_coat's angles. A facet transmits a ray within the critical angle theta_c of its
+    normal, so of GGX facets (alpha) a ray at theta' inside meets, about
         g(tan theta_c) (g(tan(theta_c - theta')) + g(tan(theta_c + theta'))) / 2,  g(u) = u / sqrt(alpha^2 + u^2),
-    transmit, of the (1 + g(cot theta')) / 2 it can meet at all (at theta' = 0 that is g(tan theta_c)^2 =
-    1 / (1 + alpha^2 (eta^2 - 1)), the GGX slope disc of radius tan theta_c; about half at the critical
-    angle; all as eta -> 1, where no facet reflects); those that do let out 1 - F, or toward grazing,
+    transmit (g = 1 beyond 90 degrees), of the (1 + g(cot theta')) / 2 it can meet at all (at theta' = 0 that is
+    g(tan theta_c)^2 = 1 / (1 + alpha^2 (eta^2 - 1)), the GGX slope disc of radius tan theta_c; about half at the
+    critical angle; all as eta -> 1, where no facet reflects); those that do let out 1 - F, or toward grazing,
     where they face the ray more squarely than the surface, (1 - F_avg) alpha / (alpha + ROUGH_ESCAPE_FLOOR).
-    Against a random walk over a multiple-scattering GGX microsurface (escape.rough_transmission in
-    lab/lama_lab/escape.py: IOR 1.1-3, roughness 0.1-0.6, views 0-85 degrees): mean |error| 0.014, max 0.11
-    (IOR 1.1, roughness 0.6), where the smooth 1 - F is 0.12 off on average. What it keeps is reflected
-    back toward the base."""
+    g(tan A) = sin A / sqrt(sin^2 A + alpha^2 cos^2 A), and g(cot theta')^2 = (eta^2 - 1 + cos_o^2) /
+    (eta^2 - 1 + alpha^2 + (1 - alpha^2) cos_o^2). Against a random walk over a multiple-scattering GGX
+    microsurface (escape.rough_transmission in lab/lama_lab/escape.py: IOR 1.1-3, roughness 0.1-0.6, views 0-85
+    degrees): mean |error| 0.014, max 0.11 (IOR 1.1, roughness 0.6), where the smooth 1 - F is 0.12 off on
+    average. What it keeps is reflected back toward the base."""
+    c2, _st, sin_m, cos_m, cos_p, sin_p = view
     e = o.let("e", o.max(eta, 1.0 + ETA_EPS))
+    e2m1 = o.let("e2m1", (e - 1.0) * (e + 1.0))
     r = o.let("r", o.clamp(roughness, 0.0, 1.0))
-    a = o.let("a", r * r)  # not alpha()'s floor: exactly 1 - F when smooth
-    c = o.let("c", o.clamp(cos_o, 0.0, 1.0))
-    c2 = o.let("c2", c * c)
-    e2m1 = o.let("e2m1", o.max(e * e - 1.0, 1e-8))
-    q = o.let("q", e2m1 + c2)  # eta^2 cos^2 theta'
-    tp = o.let("tp", o.sqrt(o.max(1.0 - c2, 0.0) / q))  # tan theta'
-    tc = o.let("tc", 1.0 / o.sqrt(e2m1))  # tan theta_c
-    tctp = o.let("tctp", tc * tp)
-    a2 = o.let("a2", a * a)
-    # tan(theta_c -+ theta') = (tc -+ tp) / (1 +- tc tp); beyond 90 degrees (1 - tc tp <= 0) g is 1.
-    # tc - tp = (tc^2 - tp^2) / (tc + tp) = cos_o^2 eta^2 / ((eta^2 - 1) q (tc + tp)): no cancellation at grazing
-    n_plus = o.let("n_plus", tc + tp)
-    d_minus = 1.0 + tctp
-    n_minus = c2 * (e * e) / (e2m1 * q * n_plus)
-    g_minus = n_minus / o.sqrt(o.max(a2 * d_minus * d_minus + n_minus * n_minus, 1e-30))
-    d_plus = o.let("d_plus", 1.0 - tctp)
-    g_plus = o.select(o.positive(d_plus), n_plus / o.sqrt(o.max(a2 * d_plus * d_plus + n_plus * n_plus, 1e-30)), 1.0)
-    # of the facets the ray can meet at all (those within 90 degrees of it: g(cot theta') in place of g_minus)
-    visible = 1.0 + 1.0 / o.sqrt(a2 * tp * tp + 1.0)
-    facets = (g_minus + g_plus) / (visible * o.sqrt(1.0 + a2 * (e * e - 1.0)))
+    a = o.let("a", r * r)  # not alpha()'s floor: exactly 1 - F when smooth (selected below) ...
+    a2 = o.let("a2", o.max(a * a, 1e-12))  # ... so a floor keeps the denominators (cos_m, sin_p > 0) from 0 here
+    g_minus = sin_m / o.sqrt(sin_m * sin_m + a2 * cos_m * cos_m)
+    cos_p = o.max(cos_p, 0.0)  # beyond 90 degrees g is 1
+    g_plus = sin_p / o.sqrt(sin_p * sin_p + a2 * cos_p * cos_p)
+    # of the facets the ray can meet at all (those within 90 degrees of it): g(cot theta')
+    visible = 1.0 + o.sqrt((e2m1 + c2) / o.fma(1.0 - a2, c2, e2m1 + a2))
+    facets = (g_minus + g_plus) / (visible * o.sqrt(1.0 + a2 * e2m1))
     smooth = o.let("smooth", 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
     through = o.max(smooth, (1.0 - fresnel_average(o, e)) * a / (a + ROUGH_ESCAPE_FLOOR))
     # a smooth coat (or none) takes 1 - F as it is: what facets * through comes to there, without its nodes
@@ -288,15 +295,19 @@ def cone_escape(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT, through: FLOAT) -
     cos_o outside: the share P inside the escape cone and the share T1 = P (T x + (1 - F_avg)(1 - x)) that
     leaves at once (escape_in_cone's P and x, the share near the mirror direction; T = through: what the coat
     lets out of it, 1 - F(cos_o, eta) when smooth, rough_escape when rough)."""
-    P, near = escape_in_cone(o, cos_o, roughness, eta)
+    return _cone_escape(o, view_in_coat(o, cos_o, eta), eta, roughness, through)
+
+
+def _cone_escape(o, view, eta, roughness, through):
+    P, near = _in_cone(o, view, roughness, eta)
     return P, P * o.mix(1.0 - fresnel_average(o, eta), through, near)
 
 
-@formula(outputs=("first", "later"))
+@formula(outputs=("light", "later"))
 def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, e_out: COLOR,
                    r_in: COLOR, roughness: FLOAT, eta: FLOAT) -> (COLOR, COLOR):
     """The light a glossy base (this albedo E and roughness) sends out through a coat of relative IOR eta, per unit
-    it reflects first, split into what leaves at its first try and what leaves after further bounces on the base.
+    it reflects first, and the share of it that leaves only after further bounces on the base.
     Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape).
     The share 1 - P beyond the cone is totally reflected and goes on bouncing on the base, each bounce turning it
     by the base's slopes, until it scatters into the cone: escape K = kappa e_out per bounce,
@@ -305,25 +316,29 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
         trapped = E' K / (1 - E' (r_in + e_out - K)),
     E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under). The in-cone rest
     P - T1 returns like the first time and bounces with E, again in the cone or beyond it:
-        again = E (tau^2 T1 + tau (1 - P) trapped) / (1 - E tau^2 (P - T1)).
-    first = tau^2 T1, later = tau^2 (P - T1) again + tau (1 - P) trapped (tau: the absorption along the
-    refracted view ray, once each way; e_out, r_in: diffuse_exchange's). coating_weight adds the two and
-    takes later's share of them."""
+        again = E y / (1 - E tau^2 (P - T1)),   y = tau^2 T1 + tau (1 - P) trapped
+    (tau: the absorption along the refracted view ray, once each way; e_out, r_in: diffuse_exchange's). What leaves
+    at the first try is first = tau^2 T1, after further bounces later = tau^2 (P - T1) again + tau (1 - P) trapped;
+    together
+        light = first + later = y / (1 - E tau^2 (P - T1)),
+    of which later / light = (tau (1 - P) trapped + E tau^2 (P - T1) first) / y leaves later: the series in two
+    divisions, where adding its parts takes twice the nodes."""
     E = o.let("E", o.clamp(albedo, 0.0, 1.0))
     P = o.let("P", inside)
     T1 = o.let("T1", direct)
-    tau2 = o.let("tau2", tau * tau)
     kappa_max, c_k, n_k = ESCAPE_TRAP
     e = o.max(eta, 1.0)
     a = o.let("a", alpha(o, o.clamp(roughness, 0.0, 1.0)))
-    # (alpha / tan(theta_c / 2))^n, tan(theta_c / 2) = 1 / (eta (1 + mu_c)) (cone_edge's t_perp)
+    # (alpha / tan(theta_c / 2))^n, tan(theta_c / 2) = 1 / (eta (1 + mu_c)) (_in_cone's t_perp)
     z = o.let("z", o.pow(a * e * (1.0 + critical_cos(o, e)), n_k))
     K = o.let("K", e_out * (kappa_max * z / (z + c_k)))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
     trapped = o.let("trapped", Et * K / o.max(1.0 - Et * (r_in + e_out - K), 1e-6))
+    first = o.let("first", tau * tau * T1)
     beyond = o.let("beyond", tau * (1.0 - P) * trapped)
-    again = E * (tau2 * T1 + beyond) / o.max(1.0 - E * tau2 * (P - T1), 1e-6)
-    return tau2 * T1, tau2 * (P - T1) * again + beyond
+    y = o.let("y", first + beyond)
+    returned = o.let("returned", E * (tau * tau) * (P - T1))  # what the base sends back into the cone, per bounce
+    return y / o.max(1.0 - returned, 1e-6), (beyond + returned * first) / o.max(y, 1e-6)
 
 
 @formula(outputs=("weight", "share"))
@@ -363,17 +378,16 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     # glossy base: its lobe around the mirror of the refracted view about its own normal (mirror_view), the coat's
     # escape cone around the coat's
     F = o.let("F", o.clamp(fresnel_mirror, 0.0, 1.0))
-    P, T1 = cone_escape(o, cos_mirror, e, r_b, rough_escape(o, cos_mirror, F, e, top_roughness))
+    view = view_in_coat(o, cos_mirror, e)  # for both escapes: the lobe's from the cone, the coat's own
+    P, T1 = _cone_escape(o, view, e, r_b, _rough_escape(o, view, F, e, top_roughness))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
-    first, later = glossy_bounces(o, E, Et, tau, P, T1, e_out, r_in, r_b, e)
-    w_lobe = o.let("w_lobe", first + later)
+    w_lobe, _later = glossy_bounces(o, E, Et, tau, P, T1, e_out, r_in, r_b, e)
     # diffuse base
     w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - Et * r_in, 1e-6))
     # the share as if the coat were clear (docstring): then e_out is the hemispherical transmittance from
     # inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out
     e_clear = o.let("e_clear", (1.0 - fresnel_average(o, e)) / (e * e))
-    first_clear, later_clear = glossy_bounces(o, E, Et, 1.0, P, T1, e_clear, 1.0 - e_clear, r_b, e)
-    share = later_clear / o.max(first_clear + later_clear, 1e-6)
+    _light, share = glossy_bounces(o, E, Et, 1.0, P, T1, e_clear, 1.0 - e_clear, r_b, e)
     return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0)), share
 
 
@@ -509,7 +523,8 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
                               top_roughness)
     m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
     weight = o.let("weight", o.mix(o.color(1.0), w, m))
-    return weight, o.clamp(m * share * w / o.max(weight, 1e-6), 0.0, 1.0)
+    # fully covered (m = 1, a constant in most materials) the share is coating_weight's as it is: no nodes
+    return weight, o.select(o.lt(m, 1.0), o.clamp(m * share * w / o.max(weight, 1e-6), 0.0, 1.0), share)
 
 
 @formula
