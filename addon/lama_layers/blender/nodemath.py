@@ -20,7 +20,7 @@ import bpy
 from ..core.physics import ops as phys
 from ..core.physics.ops import COLOR, FLOAT, VECTOR, is_const
 
-VERSION = 2  # bump when the emitted node structure changes (part of every formula group's stamp)
+VERSION = 3  # bump when the emitted node structure changes (part of every formula group's stamp)
 GROUP_PREFIX = ".lama_fn_"
 COLUMN = 180
 ROW = 150
@@ -84,6 +84,19 @@ def _fold(op, a, b):
     return tuple(f(x, y) for x, y in zip(fa, fb, strict=True))
 
 
+def _equals(x, c):
+    """x is the constant c (a number, or a vector constant of c in every component)."""
+    return (is_const(x) and x == c) or (_is_vec_const(x) and all(v == c for v in x))
+
+
+def _fold_elementwise(f, a, b):
+    if is_const(a) and is_const(b):
+        return f(a, b)
+    fa = (a,) * 3 if is_const(a) else a
+    fb = (b,) * 3 if is_const(b) else b
+    return tuple(f(x, y) for x, y in zip(fa, fb, strict=True))
+
+
 class NodeOps:
     """Ops that build nodes in ``tree`` (see the module docstring)."""
 
@@ -138,17 +151,18 @@ class NodeOps:
     def binop(self, op, a, b):
         if _const(a) and _const(b):
             return _fold(op, a, b)
-        if op == "ADD" and ((is_const(a) and a == 0.0) or (is_const(b) and b == 0.0)):
-            return b if is_const(a) else a
-        if op == "SUBTRACT" and is_const(b) and b == 0.0:
-            return a
-        if op == "MULTIPLY" and ((is_const(a) and a == 1.0) or (is_const(b) and b == 1.0)):
-            return b if is_const(a) else a
-        if op == "DIVIDE" and is_const(b) and b == 1.0:
-            return a
+        identity = 1.0 if op in ("MULTIPLY", "DIVIDE") else 0.0
+        if _equals(b, identity):
+            return self._typed(a, _vec(b))
+        if op in ("ADD", "MULTIPLY") and _equals(a, identity):
+            return self._typed(b, _vec(a))
         if _vec(a) or _vec(b):
             return self._vmath(op, a, b)
         return self._math(op, a, b)
+
+    def _typed(self, x, vec):
+        """x, as a vector where the identity it was combined with was one (a colour stays a colour)."""
+        return self.color(x) if vec and not _vec(x) else x
 
     # -- naming -------------------------------------------------------------------------------
     def let(self, name, x):
@@ -196,13 +210,13 @@ class NodeOps:
         return self._vmath("ABSOLUTE", x) if _vec(x) else self._math("ABSOLUTE", x)
 
     def min(self, a, b):
-        if is_const(a) and is_const(b):
-            return min(a, b)
+        if _const(a) and _const(b):
+            return _fold_elementwise(min, a, b)
         return self._vmath("MINIMUM", a, b) if (_vec(a) or _vec(b)) else self._math("MINIMUM", a, b)
 
     def max(self, a, b):
-        if is_const(a) and is_const(b):
-            return max(a, b)
+        if _const(a) and _const(b):
+            return _fold_elementwise(max, a, b)
         return self._vmath("MAXIMUM", a, b) if (_vec(a) or _vec(b)) else self._math("MAXIMUM", a, b)
 
     def clamp(self, x, lo, hi):
