@@ -68,16 +68,20 @@ float lama_relative_ior(float ior, float outside_ior)
     return (abs(eta_up - 1.0) < 0.0001) ? 1.0 : eta_up;
 }
 
-// Unpolarised Fresnel reflectance of a smooth dielectric interface, eta = n_inside / n_outside
-// (Walter et al. 2007, eq. 22): 1 under total internal reflection, 0 when there is no interface.
+// Unpolarised Fresnel reflectance of a smooth dielectric interface, eta = n_inside / n_outside:
+// (R_s + R_p) / 2, R_s = ((c - g) / (c + g))^2, R_p = ((eta^2 c - g) / (eta^2 c + g))^2, g = sqrt(eta^2 - 1 + c^2)
+// (Walter et al. 2007, eq. 22, in its two polarisations); 1 under total internal reflection, 0 when there is no
+// interface. Total internal reflection needs eta < 1: from outside (eta >= 1, a constant in a material) its test
+// folds away.
 float lama_fresnel_dielectric(float cos_i, float eta)
 {
     float c = clamp(cos_i, 0.0, 1.0);
-    float g2 = ((eta * eta) - 1.0) + (c * c);
+    float e2 = eta * eta;
+    float g2 = (e2 - 1.0) + (c * c);
     float g = sqrt(max(g2, 0.0));
-    float a = (g - c) / max(g + c, 1e-12);
-    float b = ((c * (g + c)) - 1.0) / ((c * (g - c)) + 1.0);
-    return (abs(eta - 1.0) < 0.0001) ? 0.0 : (g2 > 0.0) ? ((0.5 * a) * a) * (1.0 + (b * b)) : 1.0;
+    float rs = (c - g) / max(c + g, 1e-12);
+    float rp = ((e2 * c) - g) / max((e2 * c) + g, 1e-12);
+    return (abs(eta - 1.0) < 0.0001) ? 0.0 : ((eta < 1.0) * (g2 < 0.0)) ? 1.0 : 0.5 * ((rs * rs) + (rp * rp));
 }
 
 // Cosine of a ray refracted into a medium of relative IOR eta >= 1 (Snell): never below
@@ -339,18 +343,19 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
 // 0.41 at alpha 1.
 float lama_ggx_average_albedo(float alpha)
 {
-    return 1.0 - (((3.1301 * clamp(alpha, 0.0, 1.0)) * clamp(alpha, 0.0, 1.0)) / ((1.0 + (2.1291 * clamp(alpha, 0.0, 1.0))) + ((2.1522 * clamp(alpha, 0.0, 1.0)) * clamp(alpha, 0.0, 1.0))));
+    return ((clamp(alpha, 0.0, 1.0) * (((-0.9779) * clamp(alpha, 0.0, 1.0)) + 2.1291)) + 1.0) / ((clamp(alpha, 0.0, 1.0) * ((2.1522 * clamp(alpha, 0.0, 1.0)) + 2.1291)) + 1.0);
 }
 
 // The albedo of Cycles' multi-GGX lobe over its Fresnel or colour f (fresnel): the energy a single scattering
 // loses, 1 - E, bounces between the facets with f once more (Kulla & Conty 2017's F_ms, as Cycles'
 // microfacet_ggx_preserve_energy has it), M = E + (1 - E) F_ms, F_ms = f E / (1 - f (1 - E)), with the
-// lobe's average E = E_avg(alpha) for its albedo at the view. 1 for a white or a smooth lobe; a metal's
-// darker channels lose more (copper under an IOR 1.5 coat, alpha 0.48: 18 % in blue, 4 % in red).
+// lobe's average E = E_avg(alpha) for its albedo at the view: M = E / (1 - f (1 - E)). 1 for a white or a smooth
+// lobe; a metal's darker channels lose more (copper under an IOR 1.5 coat, alpha 0.48: 18 % in blue, 4 % in
+// red).
 color lama_multiscatter_fresnel(color fresnel, float alpha)
 {
     float E = lama_ggx_average_albedo(alpha);
-    return E + ((1.0 - E) * ((clamp(fresnel, 0.0, 1.0) * E) / max(1.0 - (clamp(fresnel, 0.0, 1.0) * (1.0 - E)), 1e-06)));
+    return E / max(1.0 - (clamp(fresnel, 0.0, 1.0) * (1.0 - E)), 1e-06);
 }
 
 // The factor that gives a multi-GGX lobe drawn at alpha_drawn with Fresnel or colour fresnel_drawn the

@@ -92,14 +92,18 @@ def relative_ior(o, ior: FLOAT, outside_ior: FLOAT) -> FLOAT:
 
 @formula
 def fresnel_dielectric(o, cos_i: FLOAT, eta: FLOAT) -> FLOAT:
-    """Unpolarised Fresnel reflectance of a smooth dielectric interface, eta = n_inside / n_outside
-    (Walter et al. 2007, eq. 22): 1 under total internal reflection, 0 when there is no interface."""
+    """Unpolarised Fresnel reflectance of a smooth dielectric interface, eta = n_inside / n_outside:
+    (R_s + R_p) / 2, R_s = ((c - g) / (c + g))^2, R_p = ((eta^2 c - g) / (eta^2 c + g))^2, g = sqrt(eta^2 - 1 + c^2)
+    (Walter et al. 2007, eq. 22, in its two polarisations); 1 under total internal reflection, 0 when there is no
+    interface. Total internal reflection needs eta < 1: from outside (eta >= 1, a constant in a material) its test
+    folds away."""
     c = o.let("c", o.clamp(cos_i, 0.0, 1.0))
-    g2 = o.let("g2", eta * eta - 1.0 + c * c)
+    e2 = o.let("e2", eta * eta)
+    g2 = o.let("g2", e2 - 1.0 + c * c)
     g = o.let("g", o.sqrt(o.max(g2, 0.0)))
-    a = o.let("a", (g - c) / o.max(g + c, 1e-12))
-    b = o.let("b", (c * (g + c) - 1.0) / (c * (g - c) + 1.0))
-    f = o.select(o.gt(g2, 0.0), 0.5 * a * a * (1.0 + b * b), 1.0)
+    rs = o.let("rs", (c - g) / o.max(c + g, 1e-12))
+    rp = o.let("rp", (e2 * c - g) / o.max(e2 * c + g, 1e-12))
+    f = o.select(o.lt(eta, 1.0) * o.lt(g2, 0.0), 1.0, 0.5 * (rs * rs + rp * rp))
     return o.select(o.lt(o.abs(eta - 1.0), ETA_EPS), 0.0, f)
 
 
@@ -402,7 +406,8 @@ def ggx_average_albedo(o, alpha: FLOAT) -> FLOAT:
     0.41 at alpha 1."""
     c0, c1, c2 = GGX_EAVG_FIT
     a = o.clamp(alpha, 0.0, 1.0)
-    return 1.0 - c0 * a * a / (1.0 + c1 * a + c2 * a * a)
+    # 1 - c0 a^2 / (1 + c1 a + c2 a^2), as one quotient of two Horner forms
+    return o.fma(a, o.fma(c2 - c0, a, c1), 1.0) / o.fma(a, o.fma(c2, a, c1), 1.0)
 
 
 @formula
@@ -410,12 +415,12 @@ def multiscatter_fresnel(o, fresnel: COLOR, alpha: FLOAT) -> COLOR:
     """The albedo of Cycles' multi-GGX lobe over its Fresnel or colour f (fresnel): the energy a single scattering
     loses, 1 - E, bounces between the facets with f once more (Kulla & Conty 2017's F_ms, as Cycles'
     microfacet_ggx_preserve_energy has it), M = E + (1 - E) F_ms, F_ms = f E / (1 - f (1 - E)), with the
-    lobe's average E = E_avg(alpha) for its albedo at the view. 1 for a white or a smooth lobe; a metal's
-    darker channels lose more (copper under an IOR 1.5 coat, alpha 0.48: 18 % in blue, 4 % in red)."""
+    lobe's average E = E_avg(alpha) for its albedo at the view: M = E / (1 - f (1 - E)). 1 for a white or a smooth
+    lobe; a metal's darker channels lose more (copper under an IOR 1.5 coat, alpha 0.48: 18 % in blue, 4 % in
+    red)."""
     E = o.let("E", ggx_average_albedo(o, alpha))
     fc = o.clamp(fresnel, 0.0, 1.0)
-    f_ms = fc * E / o.max(1.0 - fc * (1.0 - E), 1e-6)
-    return E + (1.0 - E) * f_ms
+    return E / o.max(1.0 - fc * (1.0 - E), 1e-6)
 
 
 @formula
