@@ -10,9 +10,9 @@ from lama_layers.core.physics import formulas as F
 from lama_layers.core.physics.ops import FLOAT
 
 # Measured on the benchmark's layer (NC.native_rough_coating): base_weight 163 nodes before the coating weight's
-# rewrite (7d0de3d), 109 after; the whole native Rough Coating 228 -> 162 (with the cheaper Fresnel and lobe energy).
-BASE_WEIGHT_NODES = 109
-NATIVE_ROUGH_COATING_NODES = 162
+# rewrite, 107 after; the whole native Rough Coating 228 -> 160 (with the cheaper Fresnel and lobe energy).
+BASE_WEIGHT_NODES = 107
+NATIVE_ROUGH_COATING_NODES = 160
 
 
 @pytest.mark.unit

@@ -269,10 +269,11 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
     color K = e_out * ((0.9322 * z) / (z + 0.5156));
     color Et = clamp(trapped_albedo, 0.0, 1.0);
     color trapped = (Et * K) / max(1.0 - (Et * ((r_in + e_out) - K)), 1e-06);
-    color first = (tau * tau) * direct;
+    color tau2 = tau * tau;
+    color first = tau2 * direct;
     color beyond = (tau * (1.0 - inside)) * trapped;
     color y = first + beyond;
-    color returned = (E * (tau * tau)) * (inside - direct);
+    color returned = (E * tau2) * (inside - direct);
     light_out = y / max(1.0 - returned, 1e-06);
     later_out = (beyond + (returned * first)) / max(y, 1e-06);
 }

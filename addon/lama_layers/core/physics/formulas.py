@@ -235,7 +235,8 @@ def _in_cone(o, view, roughness, eta):
     a = o.let("a", alpha(o, roughness))
     sa2 = o.let("sa2", (s * s) * a * a)
     # toward the edge tan((theta_c - theta') / 2) = sin_m / (1 + cos_m), 0 at grazing: from the sine (cos_m > 0)
-    g_minus = sin_m / o.sqrt(sin_m * sin_m + sa2 * (1.0 + cos_m) * (1.0 + cos_m))
+    w_m = 1.0 + cos_m
+    g_minus = sin_m / o.sqrt(sin_m * sin_m + sa2 * w_m * w_m)
     # across the plane tan(theta_c / 2) = 1 / (eta (1 + mu_c)); the horizon across it at tan 45 deg = 1
     t_perp = 1.0 / (e * (1.0 + critical_cos(o, e)))
     g_plus = _slope_share(o, sa2, 1.0 - cos_p, 1.0 + cos_p)
@@ -338,10 +339,11 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     K = o.let("K", e_out * (kappa_max * z / (z + c_k)))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
     trapped = o.let("trapped", Et * K / o.max(1.0 - Et * (r_in + e_out - K), 1e-6))
-    first = o.let("first", tau * tau * T1)
+    tau2 = o.let("tau2", tau * tau)
+    first = o.let("first", tau2 * T1)
     beyond = o.let("beyond", tau * (1.0 - P) * trapped)
     y = o.let("y", first + beyond)
-    returned = o.let("returned", E * (tau * tau) * (P - T1))  # what the base sends back into the cone, per bounce
+    returned = o.let("returned", E * tau2 * (P - T1))  # what the base sends back into the cone, per bounce
     return y / o.max(1.0 - returned, 1e-6), (beyond + returned * first) / o.max(y, 1e-6)
 
 
