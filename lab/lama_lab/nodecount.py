@@ -242,14 +242,14 @@ def native_rough_coating():
     """{formula: {formula it calls: nodes}} of the benchmark's native Rough Coating, for a flat base (mirror_view
     then folds to the view itself): the layer's base weight, the conductor's lobe under it, the top's reflection."""
     F = phys.REGISTRY
-    view = ()  # the view comes in as cos_o and fresnel_o, given
     layer = dict(BENCHMARK_LAYER, cos_mirror=BENCHMARK_LAYER["cos_o"], fresnel_mirror=BENCHMARK_LAYER["fresnel_o"])
     o = CountOps()
     cos_o = o.input(layer["cos_o"], FLOAT, True)
     fresnel_o = o.input(layer["fresnel_o"], FLOAT, True)
     flat = dict(cos_o=cos_o, fresnel_o=fresnel_o, cos_mirror=cos_o, fresnel_mirror=fresnel_o)
     out = {}
-    out["base_weight"], (weight, share) = count(F["base_weight"], layer, view, o, **flat)
+    # nothing varies but the view, which comes in as cos_o and fresnel_o (given)
+    out["base_weight"], (weight, share) = count(F["base_weight"], layer, (), o, **flat)
     c = BENCHMARK_CONDUCTOR
     out["native_conductor"], (color, _approximate) = count(F["native_conductor"], c, (), o, cos_o=cos_o,
                                                            coat_tint=weight)

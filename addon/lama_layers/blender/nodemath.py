@@ -74,27 +74,22 @@ def _vec(x):
     return _is_vec_const(x) or (isinstance(x, NVal) and x.vec)
 
 
-def _fold(op, a, b):
-    fa = (a,) * 3 if is_const(a) else a
-    fb = (b,) * 3 if is_const(b) else b
-    f = {"ADD": lambda x, y: x + y, "SUBTRACT": lambda x, y: x - y, "MULTIPLY": lambda x, y: x * y,
-         "DIVIDE": lambda x, y: x / y if y != 0 else 0.0}[op]
+def _fold(f, a, b):
+    """f on two constants, per component where either is a vector (a number broadcasts)."""
     if is_const(a) and is_const(b):
         return f(a, b)
+    fa = (a,) * 3 if is_const(a) else a
+    fb = (b,) * 3 if is_const(b) else b
     return tuple(f(x, y) for x, y in zip(fa, fb, strict=True))
+
+
+_ARITHMETIC = {"ADD": lambda x, y: x + y, "SUBTRACT": lambda x, y: x - y, "MULTIPLY": lambda x, y: x * y,
+               "DIVIDE": lambda x, y: x / y if y != 0 else 0.0}
 
 
 def _equals(x, c):
     """x is the constant c (a number, or a vector constant of c in every component)."""
     return (is_const(x) and x == c) or (_is_vec_const(x) and all(v == c for v in x))
-
-
-def _fold_elementwise(f, a, b):
-    if is_const(a) and is_const(b):
-        return f(a, b)
-    fa = (a,) * 3 if is_const(a) else a
-    fb = (b,) * 3 if is_const(b) else b
-    return tuple(f(x, y) for x, y in zip(fa, fb, strict=True))
 
 
 class NodeOps:
@@ -150,7 +145,7 @@ class NodeOps:
 
     def binop(self, op, a, b):
         if _const(a) and _const(b):
-            return _fold(op, a, b)
+            return _fold(_ARITHMETIC[op], a, b)
         identity = 1.0 if op in ("MULTIPLY", "DIVIDE") else 0.0
         if _equals(b, identity):
             return self._typed(a, _vec(b))
@@ -211,12 +206,12 @@ class NodeOps:
 
     def min(self, a, b):
         if _const(a) and _const(b):
-            return _fold_elementwise(min, a, b)
+            return _fold(min, a, b)
         return self._vmath("MINIMUM", a, b) if (_vec(a) or _vec(b)) else self._math("MINIMUM", a, b)
 
     def max(self, a, b):
         if _const(a) and _const(b):
-            return _fold_elementwise(max, a, b)
+            return _fold(max, a, b)
         return self._vmath("MAXIMUM", a, b) if (_vec(a) or _vec(b)) else self._math("MAXIMUM", a, b)
 
     def clamp(self, x, lo, hi):
@@ -252,7 +247,7 @@ class NodeOps:
 
     def fma(self, a, b, c):
         if _const(a) and _const(b):
-            return self.binop("ADD", _fold("MULTIPLY", a, b), c)
+            return self.binop("ADD", _fold(_ARITHMETIC["MULTIPLY"], a, b), c)
         if _vec(a) or _vec(b) or _vec(c):
             return self._vmath("MULTIPLY_ADD", a, b, c)
         return self._math("MULTIPLY_ADD", a, b, c)
