@@ -27,40 +27,13 @@ from lama_layers.core.physics.ops import FLOAT
 _BINARY = {"ADD": np.add, "SUBTRACT": np.subtract, "MULTIPLY": np.multiply, "DIVIDE": np.divide}
 
 
-class Value:
+class Value(phys.Operand):
     """A node's output: its value (a float64 array: 1 channel or 3), whether it varies, its inputs and its cost."""
 
     __slots__ = ("ops", "value", "varies", "args", "where", "nodes")
 
     def __init__(self, ops, value, varies, args=(), where="", nodes=0):
         self.ops, self.value, self.varies, self.args, self.where, self.nodes = ops, value, varies, args, where, nodes
-
-    def __add__(self, x):
-        return self.ops.binop("ADD", self, x)
-
-    def __radd__(self, x):
-        return self.ops.binop("ADD", x, self)
-
-    def __sub__(self, x):
-        return self.ops.binop("SUBTRACT", self, x)
-
-    def __rsub__(self, x):
-        return self.ops.binop("SUBTRACT", x, self)
-
-    def __mul__(self, x):
-        return self.ops.binop("MULTIPLY", self, x)
-
-    def __rmul__(self, x):
-        return self.ops.binop("MULTIPLY", x, self)
-
-    def __truediv__(self, x):
-        return self.ops.binop("DIVIDE", self, x)
-
-    def __rtruediv__(self, x):
-        return self.ops.binop("DIVIDE", x, self)
-
-    def __neg__(self):
-        return self.ops.binop("MULTIPLY", self, -1.0)
 
 
 def _array(x):

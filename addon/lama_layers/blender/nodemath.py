@@ -34,40 +34,13 @@ def _const(x):
     return is_const(x) or _is_vec_const(x)
 
 
-class NVal:
+class NVal(phys.Operand):
     """A socket holding a FLOAT or a vector (COLOR / VECTOR) value, with its column in the layout."""
 
     __slots__ = ("ops", "socket", "vec", "depth")
 
     def __init__(self, ops, socket, vec, depth=0):
         self.ops, self.socket, self.vec, self.depth = ops, socket, vec, depth
-
-    def __add__(self, o):
-        return self.ops.binop("ADD", self, o)
-
-    def __radd__(self, o):
-        return self.ops.binop("ADD", o, self)
-
-    def __sub__(self, o):
-        return self.ops.binop("SUBTRACT", self, o)
-
-    def __rsub__(self, o):
-        return self.ops.binop("SUBTRACT", o, self)
-
-    def __mul__(self, o):
-        return self.ops.binop("MULTIPLY", self, o)
-
-    def __rmul__(self, o):
-        return self.ops.binop("MULTIPLY", o, self)
-
-    def __truediv__(self, o):
-        return self.ops.binop("DIVIDE", self, o)
-
-    def __rtruediv__(self, o):
-        return self.ops.binop("DIVIDE", o, self)
-
-    def __neg__(self):
-        return self.ops.binop("MULTIPLY", self, -1.0)
 
 
 def _vec(x):

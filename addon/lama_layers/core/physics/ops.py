@@ -75,6 +75,40 @@ class Formula:
         return f"<formula {self.name}>"
 
 
+class Operand:
+    """A value whose Python arithmetic goes through its ops' ``binop(op, a, b)`` (op: ADD, SUBTRACT, MULTIPLY,
+    DIVIDE): the node backend's sockets and the lab's node counter share it."""
+
+    __slots__ = ()
+
+    def __add__(self, o):
+        return self.ops.binop("ADD", self, o)
+
+    def __radd__(self, o):
+        return self.ops.binop("ADD", o, self)
+
+    def __sub__(self, o):
+        return self.ops.binop("SUBTRACT", self, o)
+
+    def __rsub__(self, o):
+        return self.ops.binop("SUBTRACT", o, self)
+
+    def __mul__(self, o):
+        return self.ops.binop("MULTIPLY", self, o)
+
+    def __rmul__(self, o):
+        return self.ops.binop("MULTIPLY", o, self)
+
+    def __truediv__(self, o):
+        return self.ops.binop("DIVIDE", self, o)
+
+    def __rtruediv__(self, o):
+        return self.ops.binop("DIVIDE", o, self)
+
+    def __neg__(self):
+        return self.ops.binop("MULTIPLY", self, -1.0)
+
+
 REGISTRY = {}
 
 
