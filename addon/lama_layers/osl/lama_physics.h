@@ -198,7 +198,9 @@ void lama_escape_in_cone(float cos_o, float roughness, float eta, output float i
     lama_view_in_coat(cos_o, eta, c2_3, st_4, sin_m_5, cos_m_6, cos_p_7, sin_p_8);
     float a = lama_alpha(roughness);
     float sa2 = (0.99221521 * a) * a;
-    float q = (((1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))))) / sqrt(sa2 + ((1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))))) * (1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0)))))))) * 0.5) * ((sin_m_5 / sqrt((sin_m_5 * sin_m_5) + ((sa2 * (1.0 + cos_m_6)) * (1.0 + cos_m_6)))) + sqrt((1.0 - cos_p_7) / ((1.0 - cos_p_7) + (sa2 * (1.0 + cos_p_7)))));
+    float w_m = 1.0 + cos_m_6;
+    float t_perp = 1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))));
+    float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_5 / sqrt((sin_m_5 * sin_m_5) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_7) / ((1.0 - cos_p_7) + (sa2 * (1.0 + cos_p_7)))));
     inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_4) / ((1.0 - st_4) + (sa2 * (1.0 + st_4)))) + sqrt((1.0 + st_4) / ((1.0 + st_4) + (sa2 * (1.0 - st_4)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0;
     near_out = (eta > 1.0001) ? pow(q, 2.1373) : 1.0;
 }
@@ -239,7 +241,9 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
     lama_view_in_coat(cos_o, eta, c2_15, st_16, sin_m_17, cos_m_18, cos_p_19, sin_p_20);
     float a = lama_alpha(roughness);
     float sa2 = (0.99221521 * a) * a;
-    float q = (((1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))))) / sqrt(sa2 + ((1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))))) * (1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0)))))))) * 0.5) * ((sin_m_17 / sqrt((sin_m_17 * sin_m_17) + ((sa2 * (1.0 + cos_m_18)) * (1.0 + cos_m_18)))) + sqrt((1.0 - cos_p_19) / ((1.0 - cos_p_19) + (sa2 * (1.0 + cos_p_19)))));
+    float w_m = 1.0 + cos_m_18;
+    float t_perp = 1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))));
+    float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_17 / sqrt((sin_m_17 * sin_m_17) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_19) / ((1.0 - cos_p_19) + (sa2 * (1.0 + cos_p_19)))));
     inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0;
     direct_out = ((eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - lama_fresnel_average(eta), through, (eta > 1.0001) ? pow(q, 2.1373) : 1.0);
 }
@@ -326,7 +330,9 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     float smooth = 1.0 - clamp(F, 0.0, 1.0);
     float a_2 = lama_alpha(r_b);
     float sa2 = (0.99221521 * a_2) * a_2;
-    float q = (((1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))))) / sqrt(sa2 + ((1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))))) * (1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0)))))))) * 0.5) * ((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((sa2 * (1.0 + cos_m_26)) * (1.0 + cos_m_26)))) + sqrt((1.0 - cos_p_27) / ((1.0 - cos_p_27) + (sa2 * (1.0 + cos_p_27)))));
+    float w_m = 1.0 + cos_m_26;
+    float t_perp = 1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))));
+    float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_27) / ((1.0 - cos_p_27) + (sa2 * (1.0 + cos_p_27)))));
     color Et = clamp(trapped_albedo, 0.0, 1.0);
     color light_29;
     color later_30;

@@ -235,10 +235,10 @@ def _in_cone(o, view, roughness, eta):
     a = o.let("a", alpha(o, roughness))
     sa2 = o.let("sa2", (s * s) * a * a)
     # toward the edge tan((theta_c - theta') / 2) = sin_m / (1 + cos_m), 0 at grazing: from the sine (cos_m > 0)
-    w_m = 1.0 + cos_m
+    w_m = o.let("w_m", 1.0 + cos_m)
     g_minus = sin_m / o.sqrt(sin_m * sin_m + sa2 * w_m * w_m)
     # across the plane tan(theta_c / 2) = 1 / (eta (1 + mu_c)); the horizon across it at tan 45 deg = 1
-    t_perp = 1.0 / (e * (1.0 + critical_cos(o, e)))
+    t_perp = o.let("t_perp", 1.0 / (e * (1.0 + critical_cos(o, e))))
     g_plus = _slope_share(o, sa2, 1.0 - cos_p, 1.0 + cos_p)
     q = o.let("q", t_perp / o.sqrt(sa2 + t_perp * t_perp) * 0.5 * (g_minus + g_plus))
     # the horizon in the plane: cos(90 deg -+ theta') = +-sin theta'
