@@ -443,15 +443,16 @@ void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geom
 }
 
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
-// roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
-// topMix = 0 gives exactly the base; and the share of that light that leaves only after further bounces
-// on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which the layer
-// hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror: mirror_view's.
+// roughness with the floor's added (alpha^2 + alpha_floor^2; a diffuse base is fully rough), blended toward 1
+// by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
+// further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
+// the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
+// mirror_view's.
 void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out)
 {
     color weight_33;
     color share_34;
-    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness, weight_33, share_34);
+    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((lama_alpha(max(base_roughness, base_is_diffuse)) * lama_alpha(max(base_roughness, base_is_diffuse))) + (lama_alpha(base_floor) * lama_alpha(base_floor)))), base_albedo, trapped_albedo, top_roughness, weight_33, share_34);
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     color weight = mix(color(1.0), weight_33, m);
     weight_out = weight;

@@ -520,11 +520,16 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
                 thickness: FLOAT, base_roughness: FLOAT, base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR,
                 trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR):
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
-    roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
-    topMix = 0 gives exactly the base; and the share of that light that leaves only after further bounces
-    on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which the layer
-    hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror: mirror_view's."""
-    r_b = o.max(o.max(base_roughness, base_floor), base_is_diffuse)
+    roughness with the floor's added (alpha^2 + alpha_floor^2; a diffuse base is fully rough), blended toward 1
+    by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
+    further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
+    the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
+    mirror_view's."""
+    # the top's scattering (the floor) and the base's own slopes add as variances: a rough base under a rough coat
+    # traps more than either alone (the drawn lobe keeps Lama's clamp, seen_alpha); a diffuse base is fully rough
+    a_b = alpha(o, o.max(base_roughness, base_is_diffuse))
+    a_f = alpha(o, base_floor)
+    r_b = o.sqrt(o.sqrt(a_b * a_b + a_f * a_f))
     w, share = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror, coat_eta(o, top_ior, outside_ior),
                               absorption_color, absorption_radius, thickness, r_b, base_albedo, trapped_albedo,
                               top_roughness)
