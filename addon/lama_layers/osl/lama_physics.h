@@ -450,9 +450,11 @@ void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geom
 // mirror_view's.
 void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out)
 {
+    float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
+    float f = clamp(base_floor, 0.0, 1.0);
     color weight_33;
     color share_34;
-    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((lama_alpha(max(base_roughness, base_is_diffuse)) * lama_alpha(max(base_roughness, base_is_diffuse))) + (lama_alpha(base_floor) * lama_alpha(base_floor)))), base_albedo, trapped_albedo, top_roughness, weight_33, share_34);
+    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_33, share_34);
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     color weight = mix(color(1.0), weight_33, m);
     weight_out = weight;

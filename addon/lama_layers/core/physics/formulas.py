@@ -527,9 +527,10 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
     mirror_view's."""
     # the top's scattering (the floor) and the base's own slopes add as variances: a rough base under a rough coat
     # traps more than either alone (the drawn lobe keeps Lama's clamp, seen_alpha); a diffuse base is fully rough
-    a_b = alpha(o, o.max(base_roughness, base_is_diffuse))
-    a_f = alpha(o, base_floor)
-    r_b = o.sqrt(o.sqrt(a_b * a_b + a_f * a_f))
+    # (alpha = roughness^2 without alpha()'s floor, so that a mirror under a smooth coat stays one)
+    r = o.let("r", o.clamp(o.max(base_roughness, base_is_diffuse), 0.0, 1.0))
+    f = o.let("f", o.clamp(base_floor, 0.0, 1.0))
+    r_b = o.sqrt(o.sqrt(r * r * r * r + f * f * f * f))
     w, share = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror, coat_eta(o, top_ior, outside_ior),
                               absorption_color, absorption_radius, thickness, r_b, base_albedo, trapped_albedo,
                               top_roughness)
