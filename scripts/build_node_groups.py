@@ -1,12 +1,14 @@
-"""Write node_groups/lama_node_groups.blend: the Lama node groups as an asset library.
+"""Write addon/lama_layers/lama_node_groups.blend: the Lama node groups, prebuilt.
 
     python scripts/build_node_groups.py
 
 The builders in addon/lama_layers/blender/groups.py are the source of truth;
-this library is generated from them so that anyone -- with or without the
-add-on -- can append (or drag from the Asset Browser) "Lama Layer", "Lama
-Conductor", ... into a file. The groups are the same plain node groups the
-add-on makes; a test fails while this file is stale.
+this library is generated from them. The add-on appends a group from it when
+the group's stamp is current (a fraction of a second, where building takes
+seconds), and anyone -- with or without the add-on -- can append (or drag
+from the Asset Browser) "Lama Layer", "Lama Conductor", ... into a file. The
+groups are the same plain node groups the add-on builds; a test fails while
+this file is stale. It is built from the builders, never from itself.
 """
 
 import os
@@ -15,7 +17,7 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "addon"))
 
-OUT = os.path.join(ROOT, "node_groups", "lama_node_groups.blend")
+OUT = os.path.join(ROOT, "addon", "lama_layers", "lama_node_groups.blend")
 
 
 def main():
@@ -27,6 +29,7 @@ def main():
 
     lama_layers.register()
     bpy.ops.wm.read_factory_settings(use_empty=True)
+    groups.LIBRARY = ""  # build every group from the builders, not from the library being replaced
     made = []
     for kind, d in nodedefs.NODES.items():
         tree = groups.get_group(kind)

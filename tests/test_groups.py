@@ -1,6 +1,8 @@
 """Every Lama node group: its interface is its node definition, its bundle is the protocol, and
 copies, saves, reopens and rebuilds keep a user's values."""
 
+import re
+
 import pytest
 
 from lama_layers.core import nodedefs as nd
@@ -128,6 +130,8 @@ def test_06_a_broken_shader_leaves_the_groups_intact(blender, monkeypatch):
     assert node.node_tree == before and len(before.nodes) == n_nodes
     assert blender.data.node_groups.get("Lama Diffuse") == before
     assert not [g for g in blender.data.node_groups if g.name.endswith(".building")]
+    copies = [d.name for d in [*blender.data.node_groups, *blender.data.texts] if re.search(r"\.\d{3,}$", d.name)]
+    assert not copies, f"the library's stale copy left behind: {copies}"
 
 
 def test_06b_compiling_leaves_no_folder_behind(blender, monkeypatch, tmp_path):

@@ -24,6 +24,8 @@ a formula node group (``nodemath``) emitted from ``core.physics.formulas``.
 """
 
 import hashlib
+import os
+import re
 
 import bpy
 
@@ -36,6 +38,9 @@ GROUP_VERSION = 1  # bump when a builder changes the groups it makes
 PICK_LABEL = "OSL where OSL runs"  # the Mix Shader between a material's native and OSL branches
 STAMP_KEY = "lama_stamp"
 KIND_KEY = "lama_kind"
+# The groups prebuilt by scripts/build_node_groups.py, shipped in the add-on (also an asset library to append):
+# appending one whose stamp is current takes a fraction of a second where building it takes seconds.
+LIBRARY = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "lama_node_groups.blend")
 
 _INTERFACE = {nd.FLOAT: "NodeSocketFloat", nd.COLOR: "NodeSocketColor", nd.VECTOR: "NodeSocketVector",
               nd.NORMAL: "NodeSocketVector", nd.MENU: "NodeSocketMenu", nd.BUNDLE: "NodeSocketBundle",
@@ -52,6 +57,9 @@ def group_stamp(kind):
     h = hashlib.sha1()
     for f in sorted(nodemath.REGISTRY.values(), key=lambda f: f.name):
         h.update(f.source.encode())
+    for module in (__file__, nodemath.__file__):  # the builders themselves: a shipped group is only taken if current
+        with open(module, "rb") as fh:
+            h.update(fh.read())
     shader = nd.NODES[kind].shader
     if shader:
         h.update(oslsource.inlined_source(shader).encode())
@@ -74,18 +82,70 @@ def get_group(kind):
     tree = bpy.data.node_groups.get(name)
     if tree is not None and tree.get(STAMP_KEY) == stamp:
         return tree
-    fresh = bpy.data.node_groups.new(name + ".building", "ShaderNodeTree")
-    try:
-        (_build_layer if kind == "layer" else _build_material)(fresh, kind)
-    except Exception:
-        bpy.data.node_groups.remove(fresh)
-        raise
-    fresh[STAMP_KEY] = stamp
-    fresh[KIND_KEY] = kind
+    fresh = _shipped(name, stamp)
+    if fresh is None:
+        fresh = bpy.data.node_groups.new(name + ".building", "ShaderNodeTree")
+        try:
+            (_build_layer if kind == "layer" else _build_material)(fresh, kind)
+        except Exception:
+            bpy.data.node_groups.remove(fresh)
+            raise
+        fresh[STAMP_KEY] = stamp
+        fresh[KIND_KEY] = kind
     if tree is not None:
         replace_group(tree, fresh)
     fresh.name = name
     return fresh
+
+
+def _shipped(name, stamp):
+    """The group ``name`` appended from the shipped LIBRARY if the library's copy carries ``stamp``, else None
+    (nothing of it kept). What it brings along -- formula groups, OSL texts -- that the file already has the same
+    of is merged into the file's; a stale one of the file's is replaced, as a rebuild would."""
+    if not os.path.isfile(LIBRARY):
+        return None
+    had = {"node_groups": {g.name for g in bpy.data.node_groups}, "texts": {t.name for t in bpy.data.texts}}
+    try:
+        with bpy.data.libraries.load(LIBRARY) as (src, dst):
+            if name not in src.node_groups:
+                return None
+            dst.node_groups = [name]
+    except (OSError, RuntimeError):
+        return None  # unreadable: build instead
+    for lib in list(bpy.data.libraries):  # appending leaves the library's entry behind: the file would list it
+        if os.path.normpath(bpy.path.abspath(lib.filepath)) == os.path.normpath(LIBRARY):
+            bpy.data.libraries.remove(lib)
+    tree = dst.node_groups[0]
+    new = {attr: [d for d in getattr(bpy.data, attr) if d.name not in names] for attr, names in had.items()}
+    if tree is None or tree.get(STAMP_KEY) != stamp:
+        for attr, items in new.items():
+            for d in items:
+                getattr(bpy.data, attr).remove(d)
+        return None
+    _merge(bpy.data.node_groups, [g for g in new["node_groups"] if g != tree], lambda g: g.get(nodemath.STAMP_KEY))
+    for text in new["texts"]:
+        text.use_fake_user = True  # as a text the builder makes
+    _merge(bpy.data.texts, new["texts"], lambda t: t.as_string())
+    tree.asset_clear()
+    tree.use_fake_user = False
+    return tree
+
+
+def _merge(pool, appended, identity):
+    """Appended data ``X.001`` where the file has ``X``: the same (by ``identity``) is the file's, a stale ``X``
+    gives way to it."""
+    for item in appended:
+        base = re.sub(r"\.\d{3,}$", "", item.name)
+        kept = pool.get(base) if base != item.name else None
+        if kept is None:
+            continue
+        if identity(kept) == identity(item):
+            item.user_remap(kept)
+            pool.remove(item)
+        else:
+            kept.user_remap(item)
+            pool.remove(kept)
+            item.name = base
 
 
 def replace_group(old, new):

@@ -22,6 +22,7 @@ from ..core.physics.ops import COLOR, FLOAT, VECTOR, is_const
 
 VERSION = 3  # bump when the emitted node structure changes (part of every formula group's stamp)
 GROUP_PREFIX = ".lama_fn_"
+STAMP_KEY = "lama_stamp"  # on a formula group: formula_stamp of what built it
 COLUMN = 180
 ROW = 150
 
@@ -305,7 +306,7 @@ def formula_group(f):
     name = group_name(f)
     stamp = formula_stamp(f)
     tree = bpy.data.node_groups.get(name)
-    if tree is not None and tree.get("lama_stamp") == stamp:
+    if tree is not None and tree.get(STAMP_KEY) == stamp:
         return tree
     fresh = bpy.data.node_groups.new(name + ".building", "ShaderNodeTree")
     try:
@@ -313,7 +314,7 @@ def formula_group(f):
     except Exception:
         bpy.data.node_groups.remove(fresh)
         raise
-    fresh["lama_stamp"] = stamp
+    fresh[STAMP_KEY] = stamp
     if tree is not None:
         tree.user_remap(fresh)
         bpy.data.node_groups.remove(tree)
