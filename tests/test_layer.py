@@ -196,7 +196,7 @@ def test_09_coating_weight_matches_numpy_over_gold(furnace):
     n, k = (np.array(v) for v in presets.conductor("gold"))
     f0 = reference.evaluate(reference.F.conductor_albedo, n=n, k=k, tint=(1, 1, 1))  # the bundle's albedo estimate
     under, trapped = reference.evaluate(reference.F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k,
-                                        surface_ior=1.0, ior=1.8)
+                                        surface_ior=1.0, interior_ior=1.0, ior=1.8)
     expect = reference.base_weight("SMOOTH_COATING", cos, top_ior=1.8, absorption_color=top.absorption_color,
                                    top_thickness=1.0, base_roughness=0.3, base_albedo=under,
                                    trapped_albedo=trapped)

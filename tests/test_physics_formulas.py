@@ -120,6 +120,24 @@ def test_13_seen_alpha_widens_by_eta_and_respects_the_floor():
     assert a(1.0, 0.0, 3.0) == 1.0
 
 
+def test_13b_the_weight_adds_the_floor_to_the_base_slopes():
+    """Rough Coating's weight sees the base with alpha^2 = alpha_base^2 + alpha_floor^2 (slope variances add): a
+    rough base under a rough coat traps more light, so it is weighted as one rougher than either alone; with
+    either alone it is that one's roughness (Smooth Coating, no floor: the base's own)."""
+    cos = np.linspace(0.05, 1.0, 20)
+    coat = dict(top_ior=3.0, top_roughness=0.3, base_albedo=(0.9, 0.7, 0.4))
+    floor = float(evaluate(F.refraction_roughness, top_roughness=0.3, eta=3.0))
+    assert floor == pytest.approx(0.3)
+
+    def smooth(r):  # the same coat without a floor, base of roughness r
+        return ref.base_weight("SMOOTH_COATING", cos, base_roughness=r, **coat)
+    both = ref.base_weight("ROUGH_COATING", cos, base_roughness=0.3, **coat)
+    np.testing.assert_allclose(both, smooth(0.3 * 2 ** 0.25), rtol=1e-9)
+    assert np.all(both < smooth(0.3) - 1e-3), "rougher than either alone: more is trapped under IOR 3"
+    np.testing.assert_allclose(ref.base_weight("ROUGH_COATING", cos, base_roughness=0.0, **coat), smooth(floor),
+                               rtol=1e-6)
+
+
 def test_14_absorption_volume_leaves_the_colour_after_one_radius():
     colour, density = evaluate(F.absorption_volume, absorption_color=(0.5, 0.25, 0.8), absorption_radius=2.0)
     sigma = density * (1.0 - colour)  # Cycles: sigma_a = density (1 - color)

@@ -59,6 +59,9 @@ DOMAINS = {
     "top_ior": lambda n: _with(IOR_EDGES, n, 1.0, 3.0),
     "outside_ior": lambda n: _with((1.0, 1.5, 3.0), n, 1.0, 3.0),
     "surface_ior": lambda n: _with(IOR_EDGES + (0.0,), n, 1.0, 3.0),
+    "interior_ior": lambda n: _with(IOR_EDGES + (0.0,), n, 1.0, 3.0),
+    # a dielectric base's IOR relative to the coat: below 1 under a denser one
+    "eta_b": lambda n: _with((1.0, 1.0 / 3.0, 0.5, 1.0 + 1e-6, 3.0), n, 1.0 / 3.0, 3.0),
     # the cosine of a coat's critical angle inside, sqrt(1 - 1 / eta^2)
     "mu_c": lambda n: _with((0.0, 0.943), n, 0.0, 0.943),
     "roughness": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),

@@ -91,18 +91,19 @@ def test_05_albedo_under_a_coat():
         w = (2 * mu / mu.size)[:, None]
         favg = (fr * w).sum(axis=0)
         returned, trapped = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, surface_ior=1.0,
-                                     ior=ior)
+                                     interior_ior=1.0, ior=ior)
         np.testing.assert_allclose(returned, tint * favg, atol=1.5e-3)
         if ior > 1.0:
             beyond = mu < np.sqrt(1 - 1 / ior**2)
             fbeyond = (fr * w)[beyond].sum(axis=0) / (w[beyond].sum())
             np.testing.assert_allclose(trapped, tint * fbeyond, atol=1.5e-3)
             assert np.all(trapped > returned), "beyond the cone a metal reflects more than on average"
-    returned, _ = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, surface_ior=1.0, ior=3.0)
+    returned, _ = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, surface_ior=1.0,
+                           interior_ior=1.0, ior=3.0)
     assert returned[2] > f0[2] and returned[0] < f0[0], "under a dense coat gold is less saturated than in air"
     diffuse = np.array([0.8, 0.6, 0.3])
     for got in evaluate(F.albedo_under, albedo=diffuse, conductor_n=np.zeros(3), conductor_k=np.zeros(3),
-                        surface_ior=1.0, ior=2.0):
+                        surface_ior=1.0, interior_ior=1.0, ior=2.0):
         np.testing.assert_array_equal(got, diffuse)
 
 
@@ -116,12 +117,13 @@ def test_06_a_layer_seen_through_its_top():
     a = np.array([0.0, 0.4, 1.0])
     zeros = np.zeros(3)
     for coat in (1.0, 1.5, 2.2):
-        r, t = evaluate(F.albedo_under, albedo=a, conductor_n=zeros, conductor_k=zeros, surface_ior=coat, ior=coat)
+        r, t = evaluate(F.albedo_under, albedo=a, conductor_n=zeros, conductor_k=zeros, surface_ior=coat,
+                        interior_ior=1.0, ior=coat)
         np.testing.assert_allclose(r, a, atol=1e-6)
         np.testing.assert_array_equal(r, t)
     for surface, coat in ((1.8, 1.5), (1.5, 1.0), (2.5, 1.0)):
         got, _ = evaluate(F.albedo_under, albedo=a, conductor_n=zeros, conductor_k=zeros, surface_ior=surface,
-                          ior=coat)
+                          interior_ior=1.0, ior=coat)
         eta = surface / coat
         f_avg = float(evaluate(F.fresnel_average, eta=eta))
         assert abs(got[0] - f_avg) < 1e-6 and abs(got[2] - 1.0) < 1e-6, (surface, coat, got)
@@ -129,6 +131,47 @@ def test_06_a_layer_seen_through_its_top():
         lambert = exact.coated_lambert_albedo(mu, eta, 0.4)[:, 0]
         expect = float(np.sum(2 * mu * lambert) / mu.size)
         assert abs(got[1] - expect) < 0.01, (surface, coat, got, expect)
+
+
+def _fresnel_from_inside(mu, n):
+    """Unpolarised Fresnel of a smooth interface met at cosine mu, n = IOR beyond it / IOR on the ray's side
+    (n < 1: total internal reflection below sqrt(1 - n^2)), written out here independently of formulas."""
+    g2 = n * n - (1.0 - mu * mu)
+    g = np.sqrt(np.maximum(g2, 0.0))
+    rs = ((mu - g) / (mu + g)) ** 2
+    rp = ((n * n * mu - g) / (n * n * mu + g)) ** 2
+    return np.where(g2 <= 0.0, 1.0, 0.5 * (rs + rp))
+
+
+def test_06b_a_dielectric_seen_through_a_coat():
+    """A dielectric base's albedos under a coat: its Fresnel relative to the coat averaged, cosine-weighted, inside
+    the escape cone (returned light) and beyond it (trapped light), times its tint, within 0.008 of the integral
+    (four Fresnel evaluations) for coats of IOR 1.3-3 over bases of IOR 1.05-3. Under a denser coat the base
+    totally reflects most of the trapped light (glass under IOR 3: 87 %, where its albedo in air is 4 %); under
+    a coat of its own IOR it is no interface; without a coat (IOR 1) it is its albedo in air."""
+    tint = np.array([1.0, 0.5, 0.0])
+    mu = (np.arange(200000) + 0.5) / 200000
+    for glass in np.linspace(1.05, 3.0, 14):
+        for coat in np.linspace(1.3, 3.0, 13):
+            albedo = evaluate(F.dielectric_albedo, ior=glass, reflection_tint=tint)
+            returned, trapped = evaluate(F.albedo_under, albedo=albedo, conductor_n=np.zeros(3),
+                                         conductor_k=np.zeros(3), surface_ior=1.0, interior_ior=glass, ior=coat)
+            mu_c = np.sqrt(1.0 - 1.0 / coat**2)
+            f = _fresnel_from_inside(mu, glass / coat)
+            inside, beyond = mu >= mu_c, mu < mu_c
+            cone = np.sum((2 * mu * f)[inside]) / np.sum(2 * mu[inside])
+            expect = np.sum((2 * mu * f)[beyond]) / np.sum(2 * mu[beyond])
+            np.testing.assert_allclose(returned, tint * cone, atol=0.008, err_msg=f"{glass} under {coat}")
+            np.testing.assert_allclose(trapped, tint * expect, atol=0.008, err_msg=f"{glass} under {coat}")
+    _, trapped = evaluate(F.albedo_under, albedo=np.full(3, 0.04), conductor_n=np.zeros(3), conductor_k=np.zeros(3),
+                          surface_ior=1.0, interior_ior=1.5, ior=3.0)
+    assert np.all(trapped > 0.85), trapped
+    for got in evaluate(F.albedo_under, albedo=np.full(3, 0.04), conductor_n=np.zeros(3), conductor_k=np.zeros(3),
+                        surface_ior=1.0, interior_ior=1.5, ior=1.5):
+        np.testing.assert_allclose(got, 0.0, atol=1e-12)
+    for got in evaluate(F.albedo_under, albedo=np.full(3, 0.04), conductor_n=np.zeros(3), conductor_k=np.zeros(3),
+                        surface_ior=1.0, interior_ior=1.5, ior=1.0):
+        np.testing.assert_array_equal(got, np.full(3, 0.04))
 
 
 def test_07_retro_reflection_reads_the_lobes_tail():

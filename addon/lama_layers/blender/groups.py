@@ -584,7 +584,7 @@ def _build_layer(tree, kind="layer"):
     # the albedo the top sees its base with (a conductor's made relative to the top)
     albedo, trapped_albedo = b.formula(F.albedo_under, [base.outputs["albedo"], base.outputs["conductor_n"],
                                                         base.outputs["conductor_k"], base.outputs["surface_ior"],
-                                                        top.outputs["ior"]], -1300, -200)
+                                                        base.outputs["ior"], top.outputs["ior"]], -1300, -200)
     builds = {}
     for depth in range(protocol.DEPTH):
         y = -1400 * depth

@@ -73,7 +73,9 @@ BUILD_OUTPUTS = (
 # Metadata fields of the bundle, besides the builds.
 FIELDS = (
     Field("version", "FLOAT", float(VERSION), "Protocol version that produced the bundle."),
-    Field("ior", "FLOAT", 1.0, "IOR of the material's interior as seen by what lies beneath it (1 = no interface)."),
+    Field("ior", "FLOAT", 1.0,
+          "IOR of the material's interior as seen by what lies beneath it (1 = no interface); a coat above a "
+          "dielectric takes its Fresnel relative to itself from it (formulas.albedo_under)."),
     Field("roughness", "FLOAT", 0.0,
           "Lama roughness of the light the material sends back: its surface's; for a layer the roughest of its "
           "levels, 1 over a diffuse."),

@@ -443,15 +443,18 @@ void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geom
 }
 
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
-// roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
-// topMix = 0 gives exactly the base; and the share of that light that leaves only after further bounces
-// on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which the layer
-// hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror: mirror_view's.
+// roughness with the floor's added (alpha^2 + alpha_floor^2; a diffuse base is fully rough), blended toward 1
+// by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
+// further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
+// the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
+// mirror_view's.
 void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out)
 {
+    float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
+    float f = clamp(base_floor, 0.0, 1.0);
     color weight_33;
     color share_34;
-    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, max(max(base_roughness, base_floor), base_is_diffuse), base_albedo, trapped_albedo, top_roughness, weight_33, share_34);
+    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_33, share_34);
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     color weight = mix(color(1.0), weight_33, m);
     weight_out = weight;
@@ -585,6 +588,42 @@ void lama_conductor_albedos(color n, color k, float eta, output color returned_o
     trapped_out = beyond_38;
 }
 
+// A smooth dielectric base's albedos (its IOR relative to the coat above it, eta_b, below 1 under a denser
+// coat) under a coat of relative IOR eta: its Fresnel averaged, cosine-weighted, over the escape cone
+// (mu in [mu_c, 1]), for the light the coat's Fresnel returns (that light comes back down inside the cone), and
+// beyond it (mu < mu_c), for the light the coat traps. Under a denser coat the base totally reflects the light
+// beyond its own critical cosine mu_t = sqrt(1 - eta_b^2) (< mu_c: glass under IOR 3 reflects 87 % of the
+// trapped light, where its albedo in air is 4 %), and its Fresnel has a square-root kink there: both averages
+// are taken in s with mu = mu_t + (1 - mu_t) s^2 (cone) and mu = mu_t + (mu_c - mu_t) s^2 (beyond), which
+// removes it. F = 1 below mu_t; 3-point Gauss-Legendre on [mu_t, mu_c], the midpoint in s on the cone: four
+// Fresnel evaluations (each costs every layer's graph ~25 nodes to build), within 0.008 of the integral for
+// coats of IOR 1.3-3 over bases of IOR 1.05-3 (tests/test_trapped.py test_06b).
+void lama_dielectric_albedos(float eta_b, float eta, output float returned_out, output float trapped_out)
+{
+    float mu_c = lama_critical_cos(eta);
+    float mu_t = min(sqrt(max((1.0 - eta_b) * (1.0 + eta_b), 0.0)), mu_c);
+    float span = mu_c - mu_t;
+    float mb0 = (span * 0.012701665379258308) + mu_t;
+    float beyond = (mu_t * mu_t) + (((0.12522407264362034 * span) * mb0) * lama_fresnel_dielectric(mb0, eta_b));
+    float mb1 = (span * 0.25) + mu_t;
+    float beyond_2 = beyond + (((0.8888888888888888 * span) * mb1) * lama_fresnel_dielectric(mb1, eta_b));
+    float mb2 = (span * 0.7872983346207417) + mu_t;
+    float beyond_3 = beyond_2 + (((0.9858870384674908 * span) * mb2) * lama_fresnel_dielectric(mb2, eta_b));
+    float up = 1.0 - mu_t;
+    float a = sqrt(span / max(up, 1e-12));
+    float s_m = 0.5 * (1.0 + a);
+    float mc = (up * (s_m * s_m)) + mu_t;
+    float cone = ((((((1.0 - a) * 4.0) * up) * s_m) * mc) * lama_fresnel_dielectric(mc, eta_b)) / max((1.0 - mu_c) * (1.0 + mu_c), 1e-12);
+    returned_out = cone;
+    trapped_out = beyond_3 / max(mu_c * mu_c, 1e-12);
+}
+
+// Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2.
+color lama_dielectric_albedo(float ior, color reflection_tint)
+{
+    return clamp(reflection_tint, 0.0, 1.0) * (((ior - 1.0) / (ior + 1.0)) * ((ior - 1.0) / (ior + 1.0)));
+}
+
 // The albedos a coat of absolute IOR ``ior`` (under air) sees its base with in the inter-reflections
 // (coating_weight's E): for the light the coat's Fresnel returns, and for the light it traps by total
 // internal reflection, which meets the base beyond the escape cone (mu < mu_c = sqrt(1 - 1 / ior^2)
@@ -598,8 +637,11 @@ void lama_conductor_albedos(color n, color k, float eta, output color returned_o
 //   its top's interface, relative IOR eta to the coat, over that albedo A as a diffuse exchange:
 //   F_avg + (1 - F_avg) e A / (1 - A (1 - e)), e = (1 - F_avg) / eta^2 the share of diffuse light
 //   inside that leaves (both returned and trapped).
+//   A dielectric (interior_ior > 1: its IOR in vacuum, the bundle's ior): dielectric_albedos relative to the
+//   coat, times its tint (recovered as the conductor's, tint F0). Under a denser coat it totally reflects
+//   most of the trapped light.
 //   Any other material's albedo is used as it is.
-void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float surface_ior, float ior, output color returned_out, output color trapped_out)
+void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float surface_ior, float interior_ior, float ior, output color returned_out, output color trapped_out)
 {
     color n_rel = conductor_n / max(ior, 0.0001);
     color k_rel = conductor_k / max(ior, 0.0001);
@@ -609,14 +651,12 @@ void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float
     float eta_s = lama_relative_ior(max(surface_ior, 1.0), max(ior, 1.0));
     float f_avg = lama_fresnel_average(eta_s);
     float leave = (1.0 - f_avg) / (eta_s * eta_s);
-    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_39 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
-    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_40 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : albedo;
-}
-
-// Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2.
-color lama_dielectric_albedo(float ior, color reflection_tint)
-{
-    return clamp(reflection_tint, 0.0, 1.0) * (((ior - 1.0) / (ior + 1.0)) * ((ior - 1.0) / (ior + 1.0)));
+    color d_tint = clamp(albedo / max(lama_dielectric_albedo(interior_ior, color(1.0)), 1e-06), 0.0, 1.0);
+    float returned_41;
+    float trapped_42;
+    lama_dielectric_albedos(interior_ior / max(ior, 0.0001), max(ior, 1.0), returned_41, trapped_42);
+    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_39 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * returned_41 : albedo;
+    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_40 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * trapped_42 : albedo;
 }
 
 // Volume Absorption inputs for a Lama Dielectric's interior: sigma_a = -ln(absorptionColor) /

@@ -520,11 +520,17 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
                 thickness: FLOAT, base_roughness: FLOAT, base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR,
                 trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR):
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
-    roughness after the floor (a diffuse base is fully rough), blended toward 1 by coverage so that
-    topMix = 0 gives exactly the base; and the share of that light that leaves only after further bounces
-    on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which the layer
-    hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror: mirror_view's."""
-    r_b = o.max(o.max(base_roughness, base_floor), base_is_diffuse)
+    roughness with the floor's added (alpha^2 + alpha_floor^2; a diffuse base is fully rough), blended toward 1
+    by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
+    further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
+    the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
+    mirror_view's."""
+    # the top's scattering (the floor) and the base's own slopes add as variances: a rough base under a rough coat
+    # traps more than either alone (the drawn lobe keeps Lama's clamp, seen_alpha); a diffuse base is fully rough
+    # (alpha = roughness^2 without alpha()'s floor, so that a mirror under a smooth coat stays one)
+    r = o.let("r", o.clamp(o.max(base_roughness, base_is_diffuse), 0.0, 1.0))
+    f = o.let("f", o.clamp(base_floor, 0.0, 1.0))
+    r_b = o.sqrt(o.sqrt(r * r * r * r + f * f * f * f))
     w, share = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror, coat_eta(o, top_ior, outside_ior),
                               absorption_color, absorption_radius, thickness, r_b, base_albedo, trapped_albedo,
                               top_roughness)
@@ -686,8 +692,38 @@ def conductor_albedos(o, n: COLOR, k: COLOR, eta: FLOAT) -> (COLOR, COLOR):
 
 
 @formula(outputs=("returned", "trapped"))
+def dielectric_albedos(o, eta_b: FLOAT, eta: FLOAT) -> (FLOAT, FLOAT):
+    """A smooth dielectric base's albedos (its IOR relative to the coat above it, eta_b, below 1 under a denser
+    coat) under a coat of relative IOR eta: its Fresnel averaged, cosine-weighted, over the escape cone
+    (mu in [mu_c, 1]), for the light the coat's Fresnel returns (that light comes back down inside the cone), and
+    beyond it (mu < mu_c), for the light the coat traps. Under a denser coat the base totally reflects the light
+    beyond its own critical cosine mu_t = sqrt(1 - eta_b^2) (< mu_c: glass under IOR 3 reflects 87 % of the
+    trapped light, where its albedo in air is 4 %), and its Fresnel has a square-root kink there: both averages
+    are taken in s with mu = mu_t + (1 - mu_t) s^2 (cone) and mu = mu_t + (mu_c - mu_t) s^2 (beyond), which
+    removes it. F = 1 below mu_t; 3-point Gauss-Legendre on [mu_t, mu_c], the midpoint in s on the cone: four
+    Fresnel evaluations (each costs every layer's graph ~25 nodes to build), within 0.008 of the integral for
+    coats of IOR 1.3-3 over bases of IOR 1.05-3 (tests/test_trapped.py test_06b)."""
+    mu_c = o.let("mu_c", critical_cos(o, eta))
+    mu_t = o.let("mu_t", o.min(o.sqrt(o.max((1.0 - eta_b) * (1.0 + eta_b), 0.0)), mu_c))
+    span = o.let("span", mu_c - mu_t)
+    beyond = mu_t * mu_t  # the cosine-weighted share below mu_t, where F = 1
+    for i in range(3):
+        s = 0.5 * (_GL3_X[i] + 1.0)
+        m = o.let(f"mb{i}", o.fma(span, s * s, mu_t))
+        beyond = o.let("beyond", beyond + (_GL3_W[i] * 2.0 * s) * span * m * fresnel_dielectric(o, m, eta_b))
+    up = o.let("up", 1.0 - mu_t)
+    a = o.let("a", o.sqrt(span / o.max(up, 1e-12)))  # s at the cone's edge
+    s_m = o.let("s_m", 0.5 * (1.0 + a))
+    m = o.let("mc", o.fma(up, s_m * s_m, mu_t))
+    # cosine-weighted averages: the cone's integral over its measure (1 - mu_c^2) / 2; beyond's over mu_c^2 / 2
+    cone = o.let("cone", (1.0 - a) * 4.0 * up * s_m * m * fresnel_dielectric(o, m, eta_b) /
+                 o.max((1.0 - mu_c) * (1.0 + mu_c), 1e-12))
+    return cone, beyond / o.max(mu_c * mu_c, 1e-12)
+
+
+@formula(outputs=("returned", "trapped"))
 def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, surface_ior: FLOAT,
-                 ior: FLOAT) -> (COLOR, COLOR):
+                 interior_ior: FLOAT, ior: FLOAT) -> (COLOR, COLOR):
     """The albedos a coat of absolute IOR ``ior`` (under air) sees its base with in the inter-reflections
     (coating_weight's E): for the light the coat's Fresnel returns, and for the light it traps by total
     internal reflection, which meets the base beyond the escape cone (mu < mu_c = sqrt(1 - 1 / ior^2)
@@ -701,6 +737,9 @@ def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, surfa
       its top's interface, relative IOR eta to the coat, over that albedo A as a diffuse exchange:
       F_avg + (1 - F_avg) e A / (1 - A (1 - e)), e = (1 - F_avg) / eta^2 the share of diffuse light
       inside that leaves (both returned and trapped).
+      A dielectric (interior_ior > 1: its IOR in vacuum, the bundle's ior): dielectric_albedos relative to the
+      coat, times its tint (recovered as the conductor's, tint F0). Under a denser coat it totally reflects
+      most of the trapped light.
       Any other material's albedo is used as it is."""
     n_rel = o.let("n_rel", conductor_n / o.max(ior, 1e-4))
     k_rel = o.let("k_rel", conductor_k / o.max(ior, 1e-4))
@@ -712,9 +751,14 @@ def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, surfa
     leave = o.let("leave", (1.0 - f_avg) / (eta * eta))
     a = o.clamp(albedo, 0.0, 1.0)
     layer = f_avg + (1.0 - f_avg) * leave * a / o.max(1.0 - a * (1.0 - leave), 1e-6)
-    plain = o.select(o.gt(surface_ior, 1.0 + ETA_EPS), layer, albedo)
+    d_tint = o.let("d_tint", o.clamp(albedo / o.max(dielectric_albedo(o, interior_ior, o.color(1.0)), 1e-6), 0.0, 1.0))
+    d_returned, d_trapped = dielectric_albedos(o, interior_ior / o.max(ior, 1e-4), e)
+    dielectric = o.gt(interior_ior, 1.0 + ETA_EPS) * o.gt(ior, 1.0 + ETA_EPS)  # without a coat: its albedo
+    layered = o.gt(surface_ior, 1.0 + ETA_EPS)
+    returned = o.select(layered, layer, o.select(dielectric, d_tint * d_returned, albedo))
+    trapped = o.select(layered, layer, o.select(dielectric, d_tint * d_trapped, albedo))
     conductor = o.gt(o.max_channel(conductor_n), 0.0)
-    return o.select(conductor, tint * hemisphere, plain), o.select(conductor, tint * beyond, plain)
+    return o.select(conductor, tint * hemisphere, returned), o.select(conductor, tint * beyond, trapped)
 
 
 @formula

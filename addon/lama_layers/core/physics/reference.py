@@ -72,4 +72,4 @@ def conductor_albedos_under(n, k, ior):
     conductor's own albedo in air)."""
     n, k = np.asarray(n, float), np.asarray(k, float)
     return evaluate(F.albedo_under, albedo=evaluate(F.conductor_albedo, n=n, k=k, tint=np.ones(3)),
-                    conductor_n=n, conductor_k=k, surface_ior=1.0, ior=ior)
+                    conductor_n=n, conductor_k=k, surface_ior=1.0, interior_ior=1.0, ior=ior)
