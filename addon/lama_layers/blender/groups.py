@@ -59,7 +59,7 @@ def group_stamp(kind):
         h.update(f.source.encode())
     for module in (__file__, nodemath.__file__):  # the builders themselves: a shipped group is only taken if current
         with open(module, "rb") as fh:
-            h.update(fh.read())
+            h.update(fh.read().replace(b"\r\n", b"\n"))  # a Windows checkout's line ends are the same builder
     shader = nd.NODES[kind].shader
     if shader:
         h.update(oslsource.inlined_source(shader).encode())
