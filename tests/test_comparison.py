@@ -307,7 +307,9 @@ def test_16_truth_cache_filled_by_parallel_writers_is_never_torn(blender, tmp_pa
 # -- render: a CI-sized run of the script ------------------------------------------
 
 
-def _run_script(out, cache, *extra, timeout=300):
+def _run_script(out, cache, *extra, timeout=1200):
+    # the timeout guards against a hang, not the speed: the CI run (truths rendered afresh) takes about 220 s on an
+    # idle 2-core machine and ran past 300 s on one shared with another render (three errors in the clean-clone CI)
     cmd = [sys.executable, SCRIPT, "--ci", "--out", str(out), "--cache-dir", str(cache), "--no-committed-cache", *extra]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO)
     return proc
