@@ -79,9 +79,10 @@ def test_04_limits():
 
 
 def test_05_albedo_under_a_coat():
-    """A conductor's albedos under a coat are its relative Fresnel averaged over the hemisphere (returned
-    light) and over the directions beyond the coat's escape cone (trapped light), times its tint; at IOR 1
-    the first is the average in air; any other material's albedo passes unchanged."""
+    """A conductor's albedos under a coat are its relative Fresnel averaged over the coat's escape cone (returned
+    light: the coat's Fresnel sends it back down inside the cone) and over the directions beyond it (trapped
+    light), times its tint; at IOR 1 the cone is the hemisphere and the first the average in air; any other
+    material's albedo passes unchanged."""
     n, k = np.array([0.18299, 0.42108, 1.3734]), np.array([3.4242, 2.3459, 1.7704])
     tint = np.array([0.9, 0.8, 1.0])
     f0 = evaluate(F.conductor_albedo, n=n, k=k, tint=tint)
@@ -89,18 +90,20 @@ def test_05_albedo_under_a_coat():
     for ior in (1.0, 1.5, 3.0):
         fr = np.array([evaluate(F.fresnel_conductor, cos_i=m, n=n / ior, k=k / ior) for m in mu])
         w = (2 * mu / mu.size)[:, None]
-        favg = (fr * w).sum(axis=0)
+        inside = mu >= np.sqrt(1 - 1 / ior**2)
+        fcone = (fr * w)[inside].sum(axis=0) / w[inside].sum()
         returned, trapped = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, surface_ior=1.0,
                                      interior_ior=1.0, ior=ior)
-        np.testing.assert_allclose(returned, tint * favg, atol=1.5e-3)
+        np.testing.assert_allclose(returned, tint * fcone, atol=1.5e-3)
         if ior > 1.0:
             beyond = mu < np.sqrt(1 - 1 / ior**2)
             fbeyond = (fr * w)[beyond].sum(axis=0) / (w[beyond].sum())
             np.testing.assert_allclose(trapped, tint * fbeyond, atol=1.5e-3)
-            assert np.all(trapped > returned), "beyond the cone a metal reflects more than on average"
-    returned, _ = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, surface_ior=1.0,
-                           interior_ior=1.0, ior=3.0)
-    assert returned[2] > f0[2] and returned[0] < f0[0], "under a dense coat gold is less saturated than in air"
+            assert np.all(trapped > returned), "beyond the cone a metal reflects more than inside it"
+    returned, trapped = evaluate(F.albedo_under, albedo=f0, conductor_n=n, conductor_k=k, surface_ior=1.0,
+                                 interior_ior=1.0, ior=3.0)
+    assert np.all(returned < f0), "under a dense coat gold reflects less near the normal than in air"
+    assert trapped[2] / trapped[0] > f0[2] / f0[0], "and beyond the cone it is less saturated than in air"
     diffuse = np.array([0.8, 0.6, 0.3])
     for got in evaluate(F.albedo_under, albedo=diffuse, conductor_n=np.zeros(3), conductor_k=np.zeros(3),
                         surface_ior=1.0, interior_ior=1.0, ior=2.0):

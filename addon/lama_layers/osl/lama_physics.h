@@ -576,15 +576,17 @@ void lama_conductor_fresnel_averages(color n, color k, float mu_c, output color 
 }
 
 // A conductor's albedos (complex IOR n + ik relative to the coat above it) under a coat of relative IOR eta:
-// its Fresnel averaged over the hemisphere, for the light the coat's Fresnel returns, and over the directions
-// beyond the escape cone (mu < mu_c = sqrt(1 - 1 / eta^2)), for the light it traps.
+// its Fresnel averaged over the escape cone (mu in [mu_c, 1], mu_c = sqrt(1 - 1 / eta^2)), for the light the
+// coat's Fresnel returns (it comes back down inside the cone), and over the directions beyond it, for the light
+// the coat traps. (The hemisphere's average, used for the returned light before, put smooth gold under smooth
+// clear coats of IOR 2.2 / 3 at 0.0041 / 0.0080 from the walk; the cone's at 0.0008 / 0.0009.)
 void lama_conductor_albedos(color n, color k, float eta, output color returned_out, output color trapped_out)
 {
     float mu_c = lama_critical_cos(eta);
     color cone_37;
     color beyond_38;
     lama_conductor_fresnel_averages(n, k, mu_c, cone_37, beyond_38);
-    returned_out = mix(cone_37, beyond_38, mu_c * mu_c);
+    returned_out = cone_37;
     trapped_out = beyond_38;
 }
 
@@ -629,10 +631,9 @@ color lama_dielectric_albedo(float ior, color reflection_tint)
 // internal reflection, which meets the base beyond the escape cone (mu < mu_c = sqrt(1 - 1 / ior^2)
 // inside).
 //   A conductor (conductor_n > 0: its complex IOR in vacuum): conductor_albedos relative to the coat, the
-//   average of its Fresnel over the hemisphere and beyond the cone, times its tint (recovered from
-//   the albedo in air, tint F0). A metal under a dense coat reflects less near the normal and more,
-//   and whiter, toward grazing (gold's blue under IOR 1.5: F0 0.28, 0.35 over the hemisphere, 0.41
-//   beyond the cone).
+//   average of its Fresnel over the escape cone and beyond it, times its tint (recovered from the albedo in
+//   air, tint F0). A metal under a dense coat reflects less near the normal and more, and whiter, toward
+//   grazing (gold's blue under IOR 1.5: F0 0.28, 0.35 over the hemisphere, 0.41 beyond the cone).
 //   A layer (surface_ior > 1: its top's IOR; its albedo is seen from inside that top, layer_albedo):
 //   its top's interface, relative IOR eta to the coat, over that albedo A as a diffuse exchange:
 //   F_avg + (1 - F_avg) e A / (1 - A (1 - e)), e = (1 - F_avg) / eta^2 the share of diffuse light

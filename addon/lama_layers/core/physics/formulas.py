@@ -684,11 +684,12 @@ def conductor_fresnel_averages(o, n: COLOR, k: COLOR, mu_c: FLOAT) -> (COLOR, CO
 @formula(outputs=("returned", "trapped"))
 def conductor_albedos(o, n: COLOR, k: COLOR, eta: FLOAT) -> (COLOR, COLOR):
     """A conductor's albedos (complex IOR n + ik relative to the coat above it) under a coat of relative IOR eta:
-    its Fresnel averaged over the hemisphere, for the light the coat's Fresnel returns, and over the directions
-    beyond the escape cone (mu < mu_c = sqrt(1 - 1 / eta^2)), for the light it traps."""
+    its Fresnel averaged over the escape cone (mu in [mu_c, 1], mu_c = sqrt(1 - 1 / eta^2)), for the light the
+    coat's Fresnel returns (it comes back down inside the cone), and over the directions beyond it, for the light
+    the coat traps. (The hemisphere's average, used for the returned light before, put smooth gold under smooth
+    clear coats of IOR 2.2 / 3 at 0.0041 / 0.0080 from the walk; the cone's at 0.0008 / 0.0009.)"""
     mu_c = o.let("mu_c", critical_cos(o, eta))
-    cone, beyond = conductor_fresnel_averages(o, n, k, mu_c)
-    return o.mix(cone, beyond, mu_c * mu_c), beyond
+    return conductor_fresnel_averages(o, n, k, mu_c)
 
 
 @formula(outputs=("returned", "trapped"))
@@ -729,10 +730,9 @@ def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, surfa
     internal reflection, which meets the base beyond the escape cone (mu < mu_c = sqrt(1 - 1 / ior^2)
     inside).
       A conductor (conductor_n > 0: its complex IOR in vacuum): conductor_albedos relative to the coat, the
-      average of its Fresnel over the hemisphere and beyond the cone, times its tint (recovered from
-      the albedo in air, tint F0). A metal under a dense coat reflects less near the normal and more,
-      and whiter, toward grazing (gold's blue under IOR 1.5: F0 0.28, 0.35 over the hemisphere, 0.41
-      beyond the cone).
+      average of its Fresnel over the escape cone and beyond it, times its tint (recovered from the albedo in
+      air, tint F0). A metal under a dense coat reflects less near the normal and more, and whiter, toward
+      grazing (gold's blue under IOR 1.5: F0 0.28, 0.35 over the hemisphere, 0.41 beyond the cone).
       A layer (surface_ior > 1: its top's IOR; its albedo is seen from inside that top, layer_albedo):
       its top's interface, relative IOR eta to the coat, over that albedo A as a diffuse exchange:
       F_avg + (1 - F_avg) e A / (1 - A (1 - e)), e = (1 - F_avg) / eta^2 the share of diffuse light
@@ -745,7 +745,7 @@ def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, surfa
     k_rel = o.let("k_rel", conductor_k / o.max(ior, 1e-4))
     tint = o.clamp(albedo / o.max(conductor_albedo(o, conductor_n, conductor_k, o.color(1.0)), 1e-6), 0.0, 1.0)
     e = o.max(ior, 1.0)
-    hemisphere, beyond = conductor_albedos(o, n_rel, k_rel, e)
+    cone, beyond = conductor_albedos(o, n_rel, k_rel, e)
     eta = o.let("eta_s", relative_ior(o, o.max(surface_ior, 1.0), e))
     f_avg = o.let("f_avg", fresnel_average(o, eta))
     leave = o.let("leave", (1.0 - f_avg) / (eta * eta))
@@ -758,7 +758,7 @@ def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, surfa
     returned = o.select(layered, layer, o.select(dielectric, d_tint * d_returned, albedo))
     trapped = o.select(layered, layer, o.select(dielectric, d_tint * d_trapped, albedo))
     conductor = o.gt(o.max_channel(conductor_n), 0.0)
-    return o.select(conductor, tint * hemisphere, returned), o.select(conductor, tint * beyond, trapped)
+    return o.select(conductor, tint * cone, returned), o.select(conductor, tint * beyond, trapped)
 
 
 @formula
