@@ -133,7 +133,9 @@ def test_05_the_native_branch_stamps_and_unused_formulas_are_not_in_the_truth_fi
     before_native = cache.material_fingerprint(mat, backend="native")
     node, sock = _native_only_node(group)
     sock.default_value += 0.25  # the native branch (SVM, EEVEE) changes
-    group["lama_stamp"] = "another stamp"  # the add-on's stamp of every formula changes
+    from lama_layers.blender import groups
+
+    group[groups.STAMP_KEY] = "another stamp"  # the add-on's stamp of every formula changes
     script = next(n for n in group.nodes if n.bl_idname == "ShaderNodeScript").script
     text = script.as_string()
     # Formulas the conductor's shader does not call change (they are in the inlined header).

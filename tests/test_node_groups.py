@@ -27,12 +27,15 @@ def test_01_library_is_up_to_date(blender):
 def _made(blender):
     """What the file holds of the Lama groups: per node group its nodes, links, stamps and flags; per text its
     source and flags."""
+    from lama_layers.blender import groups
+
     out = {}
     for g in blender.data.node_groups:
         nodes = sorted((n.bl_idname, n.name, n.label, tuple(n.location)) for n in g.nodes)
         links = sorted((lk.from_node.name, lk.from_socket.identifier, lk.to_node.name, lk.to_socket.identifier)
                        for lk in g.links)
-        out[g.name] = (nodes, links, g.get("lama_stamp"), g.get("lama_kind"), g.use_fake_user, g.asset_data is None)
+        out[g.name] = (nodes, links, g.get(groups.STAMP_KEY), g.get(groups.KIND_KEY), g.use_fake_user,
+                       g.asset_data is None)
     for t in blender.data.texts:
         out["text " + t.name] = (t.as_string(), t.use_fake_user)
     return out

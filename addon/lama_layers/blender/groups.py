@@ -23,6 +23,7 @@ base's ``is_diffuse`` -- Auto is resolved inside the tree. Every formula is
 a formula node group (``nodemath``) emitted from ``core.physics.formulas``.
 """
 
+import functools
 import hashlib
 import os
 import re
@@ -34,9 +35,8 @@ from ..core import oslsource, presets, protocol
 from ..core.physics import formulas as F
 from . import nodemath, osl
 
-GROUP_VERSION = 1  # bump when a builder changes the groups it makes
 PICK_LABEL = "OSL where OSL runs"  # the Mix Shader between a material's native and OSL branches
-STAMP_KEY = "lama_stamp"
+STAMP_KEY = nodemath.STAMP_KEY  # the same key on a Lama group and a formula group
 KIND_KEY = "lama_kind"
 # The groups prebuilt by scripts/build_node_groups.py, shipped in the add-on (also an asset library to append):
 # appending one whose stamp is current takes a fraction of a second where building it takes seconds.
@@ -53,17 +53,25 @@ def group_name(kind):
 
 
 def group_stamp(kind):
-    """Identifies the builder, protocol, formulas and OSL a group was made from."""
-    h = hashlib.sha1()
-    for f in sorted(nodemath.REGISTRY.values(), key=lambda f: f.name):
-        h.update(f.source.encode())
-    for module in (__file__, nodemath.__file__):  # the builders themselves: a shipped group is only taken if current
-        with open(module, "rb") as fh:
-            h.update(fh.read().replace(b"\r\n", b"\n"))  # a Windows checkout's line ends are the same builder
+    """Identifies the protocol, formulas, builders and OSL a group was made from."""
+    h = hashlib.sha1(_builders_digest())
     shader = nd.NODES[kind].shader
     if shader:
         h.update(oslsource.inlined_source(shader).encode())
-    return f"g{GROUP_VERSION}:p{protocol.VERSION}:n{nodemath.VERSION}:{h.hexdigest()[:12]}"
+    return f"p{protocol.VERSION}:n{nodemath.VERSION}:{h.hexdigest()[:12]}"
+
+
+@functools.cache
+def _builders_digest():
+    """The formulas' source and the builders' own (this module, nodemath): a builder edit makes every group stale,
+    the shipped ones included, with nothing to bump by hand. Fixed for a session, so read once."""
+    h = hashlib.sha1()
+    for f in sorted(nodemath.REGISTRY.values(), key=lambda f: f.name):
+        h.update(f.source.encode())
+    for module in (__file__, nodemath.__file__):
+        with open(module, "rb") as fh:
+            h.update(fh.read().replace(b"\r\n", b"\n"))  # a Windows checkout's line ends are the same builder
+    return h.digest()
 
 
 def is_lama_group(tree):
@@ -143,9 +151,7 @@ def _merge(pool, appended, identity):
             item.user_remap(kept)
             pool.remove(item)
         else:
-            kept.user_remap(item)
-            pool.remove(kept)
-            item.name = base
+            nodemath.supersede(pool, kept, item)
 
 
 def replace_group(old, new):
@@ -160,7 +166,7 @@ def replace_group(old, new):
                 values = {s.name: _copyable(s.default_value) for s in node.inputs
                           if hasattr(s, "default_value") and not s.is_linked}
                 kept.append((node, values))
-    old.user_remap(new)
+    nodemath.supersede(bpy.data.node_groups, old, new)
     for node, values in kept:
         for sock in node.inputs:
             if sock.name in values and hasattr(sock, "default_value"):
@@ -168,7 +174,6 @@ def replace_group(old, new):
                     sock.default_value = values[sock.name]
                 except (TypeError, ValueError):
                     pass  # a menu item or type that no longer exists: the new default stands
-    bpy.data.node_groups.remove(old)
 
 
 def _copyable(v):

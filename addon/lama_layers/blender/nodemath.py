@@ -13,6 +13,7 @@ with one input socket per formula input and one output per formula output;
 the Lama node groups call those.
 """
 
+import functools
 import hashlib
 
 import bpy
@@ -294,7 +295,20 @@ _SOCKET = {FLOAT: "NodeSocketFloat", COLOR: "NodeSocketVector", VECTOR: "NodeSoc
 
 
 def formula_stamp(f):
-    return f"v{VERSION}:" + hashlib.sha1(f.source.encode()).hexdigest()[:12]
+    return f"v{VERSION}:" + _digest(f.source)
+
+
+@functools.cache
+def _digest(source):
+    return hashlib.sha1(source.encode()).hexdigest()[:12]
+
+
+def supersede(pool, old, new):
+    """Every user of ``old`` (in ``pool``, e.g. bpy.data.node_groups) now uses ``new``, which takes its name."""
+    name = old.name
+    old.user_remap(new)
+    pool.remove(old)
+    new.name = name
 
 
 def group_name(f):
@@ -316,8 +330,7 @@ def formula_group(f):
         raise
     fresh[STAMP_KEY] = stamp
     if tree is not None:
-        tree.user_remap(fresh)
-        bpy.data.node_groups.remove(tree)
+        supersede(bpy.data.node_groups, tree, fresh)
     fresh.name = name
     return fresh
 
