@@ -1,10 +1,12 @@
-"""A lobe drawn wider than its surface keeps the surface's energy (formulas.multiscatter_fresnel, lobe_energy):
-the fit of the GGX lobe's average albedo is current, the model reproduces Cycles' multi-GGX closures in a
-white furnace, and it changes nothing where the lobe is drawn at its own roughness."""
+"""A lobe drawn wider than its surface keeps the surface's energy (formulas.multiscatter_fresnel, lobe_energy) and
+its Fresnel (formulas.lobe_fresnel_cos, drawn_fresnel): the fits of the GGX lobe's average albedo and of the
+Fresnel a conductor lobe applies are current, the models reproduce Cycles' multi-GGX closures in a white furnace,
+and they change nothing where the lobe is drawn at its own roughness or without a coat."""
 
 import numpy as np
 import pytest
 
+from lama_lab import exact
 from lama_lab import ggx_albedo as G
 from lama_layers.core import presets
 from lama_layers.core.physics import formulas as F
@@ -75,3 +77,90 @@ def test_03_cycles_closures_darken_as_the_model_says(scene, tmp_path):
             np.testing.assert_allclose(got, expect, atol=0.012, err_msg=f"{node} alpha {alpha}")
             if alpha > 0.4:
                 assert got[2] < 0.85 * f[2], (got, f)
+
+
+GOLD_UNDER_22 = tuple(np.array(v) / 2.2 for v in presets.conductor("gold"))
+
+
+@pytest.mark.unit
+def test_04_lobe_fresnel_fit_is_current():
+    """formulas.LOBE_FRESNEL_FIT against today's lobe averages (gold and copper under IOR 1.5-3, alpha 0.02-1,
+    views 0-85 degrees): mean |error| <= 0.004 and max <= 0.03 in the Fresnel, a refit no better by more than a
+    little, and more than ten times closer than the Fresnel at the view itself. The lab's average reaches F(cos_o)
+    for a smooth lobe (an independent limit of its integrator)."""
+    t = G.lobe_fresnel_table()
+    shipped = np.abs(G.lobe_fresnel_errors(t))
+    refit = np.abs(G.lobe_fresnel_errors(t, G.fit_lobe_cos(t, iterations=60)))
+    at_view = np.abs(G.lobe_fresnel_errors(t, (0.0, 1.0, 0.0, 1.0)))  # s = t = 0: the cosine is cos_o
+    assert shipped.mean() <= 0.004 and shipped.max() <= 0.03, (shipped.mean(), shipped.max())
+    assert shipped.mean() <= 1.1 * refit.mean() + 2e-4, f"rerun python -m lama_lab.ggx_albedo: {shipped.mean()}"
+    assert at_view.mean() > 10.0 * shipped.mean() and at_view.max() > 0.3, (at_view.mean(), at_view.max())
+    a, c = np.meshgrid(G.LOBE_ALPHAS, G.LOBE_COS, indexing="ij")
+    np.testing.assert_allclose(evaluate(F.lobe_fresnel_cos, cos_o=c, alpha=a), G.fitted_cos(F.LOBE_FRESNEL_FIT),
+                               atol=1e-12)
+    n, k = GOLD_UNDER_22
+    for c in (1.0, 0.5, 0.1):
+        np.testing.assert_allclose(G.lobe_fresnel(c, 1e-4, n, k), exact.fresnel_conductor(c, n, k), atol=2e-4)
+
+
+@pytest.mark.unit
+def test_05_drawn_fresnel_limits():
+    """Without a coat exactly 1 (Cycles' own closure); for a smooth lobe 1 within 0.002; for a wide one below 1
+    at normal view (its facets meet the light further from the normal, where gold reflects more) and above it
+    at grazing, the more so the wider."""
+    n, k = GOLD_UNDER_22
+    c = np.array([1.0, 0.7, 0.3, 0.1])
+    for a in (0.0, 0.2, 1.0):
+        np.testing.assert_array_equal(evaluate(F.drawn_fresnel, cos_o=c, view_eta=1.0, alpha=a, n=n, k=k), 1.0)
+    np.testing.assert_allclose(evaluate(F.drawn_fresnel, cos_o=c, view_eta=2.2, alpha=1e-5, n=n, k=k), 1.0,
+                               atol=2e-3)
+    narrow = evaluate(F.drawn_fresnel, cos_o=c, view_eta=2.2, alpha=0.2, n=n, k=k)
+    wide = evaluate(F.drawn_fresnel, cos_o=c, view_eta=2.2, alpha=0.5, n=n, k=k)
+    assert np.all(wide[0] < narrow[0]) and np.all(narrow[0] < 1.0), (narrow[0], wide[0])
+    assert np.all(wide[-1] > narrow[-1]) and np.all(narrow[-1] > 1.0), (narrow[-1], wide[-1])
+
+
+def test_06_cycles_conductor_applies_its_lobes_fresnel(scene, tmp_path):
+    """Cycles' multi-GGX conductor (gold relative to an IOR 2.2 coat, alpha 0.5) against a Glossy BSDF of the
+    same roughness whose colour is that gold's Fresnel, in a white furnace at 0, 45 and 70 degrees. Coloured with
+    F at lobe_fresnel_cos the two agree within 4.5 % in every channel (measured, blue: +3.6 %, +1.3 %, -2.9 %);
+    coloured with F at the view, blue is -5 % at 45 and -38 % at 70 degrees (Blender 5.0.1, 128 px, 32 spp).
+    The two closures differ only in where the Fresnel is taken and in their F_ms darkening (the conductor's from
+    its hemispherical average, the glossy's from its colour: most of the few per cent left in blue)."""
+    import bpy
+
+    from lama_lab import probe
+    from lama_lab import truth_furnace as TF
+
+    n, k = GOLD_UNDER_22
+    alpha, views = 0.5, (0.0, 45.0, 70.0)
+    mu = np.cos(np.radians(views))
+
+    def furnace(node, color=None):
+        mat = bpy.data.materials.new(node)
+        nt = mat.node_tree
+        nt.nodes.clear()
+        lobe = nt.nodes.new(node)
+        lobe.distribution = "MULTI_GGX"
+        if color is None:
+            lobe.fresnel_type = "PHYSICAL_CONDUCTOR"
+            lobe.inputs["IOR"].default_value = tuple(n)
+            lobe.inputs["Extinction"].default_value = tuple(k)
+        else:
+            lobe.inputs["Color"].default_value = (*color, 1.0)
+        lobe.inputs["Roughness"].default_value = float(np.sqrt(alpha))
+        nt.links.new(lobe.outputs[0], nt.nodes.new("ShaderNodeOutputMaterial").inputs[0])
+        probe.build(scene, mat, kind="furnace", resolution=128, samples=32, seed=0)
+        return TF.read_views(TF._render(scene, str(tmp_path / "f.exr")), views)
+
+    metal = furnace("ShaderNodeBsdfMetallic")
+    at_lobe = evaluate(F.fresnel_conductor, cos_i=evaluate(F.lobe_fresnel_cos, cos_o=mu, alpha=alpha), n=n, k=k)
+    at_view = evaluate(F.fresnel_conductor, cos_i=mu, n=n, k=k)
+    for i, v in enumerate(views):
+        lobe = furnace("ShaderNodeBsdfAnisotropic", at_lobe[i])[i]
+        view = furnace("ShaderNodeBsdfAnisotropic", at_view[i])[i]
+        np.testing.assert_allclose(metal[i] / lobe, 1.0, atol=0.045, err_msg=f"{v} degrees")
+        if v > 0.0:
+            assert abs(metal[i][2] / lobe[2] - 1.0) < 0.5 * abs(metal[i][2] / view[2] - 1.0), (v, metal[i], lobe, view)
+        if v == 70.0:
+            assert metal[i][2] / view[2] < 0.75, (metal[i], view)

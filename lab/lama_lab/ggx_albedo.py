@@ -14,8 +14,10 @@ Cycles' white furnace.
 
 import numpy as np
 
+from lama_layers.core import presets
 from lama_layers.core.physics import formulas as F
 
+from . import exact
 from .escape import _strata, least_squares, sample_visible_normal
 from .stochastic import _lambda
 
@@ -59,6 +61,66 @@ def fit(values, alphas=ALPHAS, start=None, iterations=300):
     return least_squares(res, start if start is not None else F.GGX_EAVG_FIT, iterations)
 
 
+# -- the Fresnel a conductor lobe applies over its facets (formulas.LOBE_FRESNEL_FIT) ----------------------------
+
+# Cycles' microfacet conductor closure takes the Fresnel at each visible facet, F(h . wi), so its albedo is about
+# E(mu) times the Fresnel averaged over the lobe, not F(mu) at the view: at normal view a wide lobe's facets meet
+# the light further from the normal, at grazing nearer to it. The layer divides the closure's Fresnel at the view
+# out and puts in the one the metal has under the coat (formulas.seen_fresnel_conductor); formulas.drawn_fresnel
+# makes the divisor the lobe's own. The lobe's average equals F at one cosine for every channel and metal within
+# about 0.01 (lobe_fresnel_cos), which the fit gives from the view and alpha alone.
+LOBE_METALS = tuple((metal, eta) for metal in ("gold", "copper") for eta in (1.5, 2.2, 3.0))
+LOBE_ALPHAS = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
+LOBE_COS = (1.0, 0.9, 0.8, 0.6, 0.4, 0.25, 0.15, 0.08)
+
+
+def lobe_fresnel(cos_o, alpha, n, k, strata=120):
+    """The white-weighted average of the conductor Fresnel F(h . wi) over a GGX lobe's single scattering at a view
+    cosine: sum F G2/G1 / sum G2/G1 over visible normals (as single_scatter_albedo samples them), per channel."""
+    u1, u2 = _strata(strata)
+    wo = np.broadcast_to(np.array([np.sqrt(max(1.0 - cos_o * cos_o, 0.0)), 0.0, cos_o]), (u1.size, 3))
+    m = sample_visible_normal(wo, alpha, u1, u2)
+    c = np.sum(wo * m, -1)
+    wi = 2.0 * c[..., None] * m - wo
+    up = wi[..., 2] > 0.0
+    lo, li = _lambda(cos_o, alpha), _lambda(np.where(up, wi[..., 2], 1.0), alpha)
+    g = np.where(up, (1.0 + lo) / (1.0 + lo + li), 0.0)
+    f = exact.fresnel_conductor(np.clip(c, 0.0, 1.0), n, k)
+    return (g[:, None] * f).sum(0) / g.sum()
+
+
+def _metal(metal, eta):
+    return tuple(np.array(v) / eta for v in presets.conductor(metal))
+
+
+def lobe_fresnel_table(metals=LOBE_METALS, alphas=LOBE_ALPHAS, cos_o=LOBE_COS):
+    """lobe_fresnel per metal (relative to a coat of IOR eta), alpha and view: (metals, alphas, views, RGB).
+    Deterministic."""
+    return np.array([[[lobe_fresnel(c, a, *_metal(*m)) for c in cos_o] for a in alphas] for m in metals])
+
+
+def fitted_cos(theta, alphas=LOBE_ALPHAS, cos_o=LOBE_COS):
+    """formulas.lobe_fresnel_cos with constants theta, on the grid: (alphas, views)."""
+    s1, p1, t1, p2 = theta
+    a = np.asarray(alphas, float)[:, None]
+    mu = np.asarray(cos_o, float)[None, :]
+    s, t = s1 * a ** p1, t1 * a ** p2
+    return np.sqrt((mu * mu + s) / (1.0 + s)) * (1.0 - t)
+
+
+def lobe_fresnel_errors(t, theta=None, metals=LOBE_METALS):
+    """F at the fitted cosine minus the lobe's average, per metal, alpha, view and channel (the shape of t)."""
+    c = fitted_cos(theta if theta is not None else F.LOBE_FRESNEL_FIT)
+    return np.array([exact.fresnel_conductor(c, *_metal(*m)) for m in metals]) - t
+
+
+def fit_lobe_cos(t, start=None, iterations=200):
+    """Least squares of LOBE_FRESNEL_FIT's four constants to lobe_fresnel_table, in the Fresnel (every metal and
+    channel alike: the cosine itself is ill-defined where a Fresnel is flat, near the normal)."""
+    return least_squares(lambda x: lobe_fresnel_errors(t, x).ravel(),
+                         start if start is not None else F.LOBE_FRESNEL_FIT, iterations)
+
+
 if __name__ == "__main__":
     t = table()
     th = fit(t)
@@ -67,3 +129,10 @@ if __name__ == "__main__":
     for a, e, s in zip(ALPHAS, t, shipped, strict=True):
         print(f"{a:5.3f}  {e:.4f}  {s:.4f}")
     print("refit:", tuple(round(float(x), 4) for x in th), "max |error|", float(np.abs(fitted(th, ALPHAS) - t).max()))
+    lf = lobe_fresnel_table()
+    lc = fit_lobe_cos(lf)
+    at_view = np.abs(lobe_fresnel_errors(lf, (0.0, 1.0, 0.0, 1.0)))  # s = t = 0: F at the view itself
+    for label, theta in (("shipped", F.LOBE_FRESNEL_FIT), ("refit  ", lc)):
+        e = np.abs(lobe_fresnel_errors(lf, theta))
+        print(f"LOBE_FRESNEL_FIT {label}", tuple(round(float(x), 4) for x in theta), f"Fresnel mean |error| "
+              f"{e.mean():.4f} max {e.max():.4f} (at the view: {at_view.mean():.4f} / {at_view.max():.4f})")

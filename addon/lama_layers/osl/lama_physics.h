@@ -543,6 +543,27 @@ color lama_seen_fresnel_conductor(float cos_o, float view_eta, color n, color k)
     return (view_eta > 1.0001) ? clamp(lama_fresnel_conductor(lama_refracted_cos(cos_o, view_eta), n, k) / max(lama_fresnel_conductor(cos_o, n, k), 0.0001), 0.0, 1.0) : color(1.0);
 }
 
+// The cosine at which a conductor's Fresnel equals what Cycles' GGX conductor closure (alpha) applies at a view
+// cos_o: it takes F(h . wi) at each visible facet, so a wide lobe seen at the normal meets the light further from
+// it, seen at grazing nearer to it (alpha 0.4: 0.91 at normal view, 0.48 at cos_o 0.1). LOBE_FRESNEL_FIT: the
+// Fresnel there within 0.0035 of the lobe's average on average, 0.027 at most (0.054 and 0.52 at cos_o itself).
+float lama_lobe_fresnel_cos(float cos_o, float alpha)
+{
+    float s = 1.3327 * pow(max(alpha, 1e-06), 1.5066);
+    return sqrt(((clamp(cos_o, 0.0, 1.0) * clamp(cos_o, 0.0, 1.0)) + s) / (1.0 + s)) * (1.0 - (0.1196 * pow(max(alpha, 1e-06), 0.7297)));
+}
+
+// The factor that makes a conductor lobe drawn at alpha under a coat apply the Fresnel at the view,
+// F(cos_o) / F(lobe_fresnel_cos): seen_fresnel_conductor divides that Fresnel out for the one at the refracted
+// angle, but the closure applies its lobe's average, which the drawn widening (seen_alpha, trapped_alpha) moves.
+// Without a coat 1: the base is Cycles' own closure. (Rough gold under smooth clear coats of IOR 1.5-3 was 0.011-0.019
+// too dark at 75-85 degrees against the walk without it, 0.001-0.007 with it; tests/test_ggx_albedo.py test_06 shows
+// Cycles' closure doing so.)
+color lama_drawn_fresnel(float cos_o, float view_eta, float alpha, color n, color k)
+{
+    return (view_eta > 1.0001) ? lama_fresnel_conductor(clamp(cos_o, 0.0001, 1.0), n, k) / max(lama_fresnel_conductor(lama_lobe_fresnel_cos(cos_o, alpha), n, k), 0.0001) : color(1.0);
+}
+
 // As seen_fresnel_conductor, for a dielectric base of relative IOR eta (1 when it is no interface).
 float lama_seen_fresnel_dielectric(float cos_o, float view_eta, float eta)
 {

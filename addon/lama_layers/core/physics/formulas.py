@@ -640,6 +640,38 @@ def seen_fresnel_conductor(o, cos_o: FLOAT, view_eta: FLOAT, n: COLOR, k: COLOR)
     return o.select(o.gt(view_eta, 1.0 + ETA_EPS), ratio, o.color(1.0))
 
 
+# The Fresnel a conductor closure applies over its lobe, as F at one cosine, sqrt((cos_o^2 + s) / (1 + s)) (1 - t),
+# s = s1 alpha^p1, t = t1 alpha^p2: LOBE_FRESNEL_FIT = (s1, p1, t1, p2), lab/lama_lab/ggx_albedo.py's fit to the
+# lobe's average for gold and copper under coats of IOR 1.5-3 (tests/test_ggx_albedo.py checks it is current).
+LOBE_FRESNEL_FIT = (1.3327, 1.5066, 0.1196, 0.7297)
+
+
+@formula
+def lobe_fresnel_cos(o, cos_o: FLOAT, alpha: FLOAT) -> FLOAT:
+    """The cosine at which a conductor's Fresnel equals what Cycles' GGX conductor closure (alpha) applies at a view
+    cos_o: it takes F(h . wi) at each visible facet, so a wide lobe seen at the normal meets the light further from
+    it, seen at grazing nearer to it (alpha 0.4: 0.91 at normal view, 0.48 at cos_o 0.1). LOBE_FRESNEL_FIT: the
+    Fresnel there within 0.0035 of the lobe's average on average, 0.027 at most (0.054 and 0.52 at cos_o itself)."""
+    s1, p1, t1, p2 = LOBE_FRESNEL_FIT
+    a = o.max(alpha, 1e-6)
+    s = o.let("s", s1 * o.pow(a, p1))
+    c = o.clamp(cos_o, 0.0, 1.0)
+    return o.sqrt((c * c + s) / (1.0 + s)) * (1.0 - t1 * o.pow(a, p2))
+
+
+@formula
+def drawn_fresnel(o, cos_o: FLOAT, view_eta: FLOAT, alpha: FLOAT, n: COLOR, k: COLOR) -> COLOR:
+    """The factor that makes a conductor lobe drawn at alpha under a coat apply the Fresnel at the view,
+    F(cos_o) / F(lobe_fresnel_cos): seen_fresnel_conductor divides that Fresnel out for the one at the refracted
+    angle, but the closure applies its lobe's average, which the drawn widening (seen_alpha, trapped_alpha) moves.
+    Without a coat 1: the base is Cycles' own closure. (Rough gold under smooth clear coats of IOR 1.5-3 was 0.011-0.019
+    too dark at 75-85 degrees against the walk without it, 0.001-0.007 with it; tests/test_ggx_albedo.py test_06 shows
+    Cycles' closure doing so.)"""
+    f = fresnel_conductor(o, o.clamp(cos_o, 1e-4, 1.0), n, k)
+    lobe = fresnel_conductor(o, lobe_fresnel_cos(o, cos_o, alpha), n, k)
+    return o.select(o.gt(view_eta, 1.0 + ETA_EPS), f / o.max(lobe, 1e-4), o.color(1.0))
+
+
 @formula
 def seen_fresnel_dielectric(o, cos_o: FLOAT, view_eta: FLOAT, eta: FLOAT) -> FLOAT:
     """As seen_fresnel_conductor, for a dielectric base of relative IOR eta (1 when it is no interface)."""
