@@ -6,7 +6,6 @@ and they change nothing where the lobe is drawn at its own roughness or without 
 import numpy as np
 import pytest
 
-from lama_lab import exact
 from lama_lab import ggx_albedo as G
 from lama_layers.core import presets
 from lama_layers.core.physics import formulas as F
@@ -83,31 +82,34 @@ GOLD_UNDER_22 = tuple(np.array(v) / 2.2 for v in presets.conductor("gold"))
 
 
 @pytest.mark.unit
-def test_04_lobe_fresnel_fit_is_current():
-    """formulas.LOBE_FRESNEL_FIT against today's lobe averages (gold and copper under IOR 1.5-3, alpha 0.02-1,
-    views 0-85 degrees): mean |error| <= 0.004 and max <= 0.03 in the Fresnel, a refit no better by more than a
-    little, and more than ten times closer than the Fresnel at the view itself. The lab's average reaches F(cos_o)
-    for a smooth lobe (an independent limit of its integrator)."""
-    t = G.lobe_fresnel_table()
-    shipped = np.abs(G.lobe_fresnel_errors(t))
-    refit = np.abs(G.lobe_fresnel_errors(t, G.fit_lobe_cos(t, iterations=60)))
-    at_view = np.abs(G.lobe_fresnel_errors(t, (0.0, 1.0, 0.0, 1.0)))  # s = t = 0: the cosine is cos_o
-    assert shipped.mean() <= 0.004 and shipped.max() <= 0.03, (shipped.mean(), shipped.max())
+@pytest.mark.parametrize("kind", G.LOBE_KINDS)
+def test_04_lobe_fresnel_fits_are_current(kind):
+    """formulas.LOBE_FRESNEL_FIT (conductors: gold and copper under IOR 1.5-3, in the Fresnel) and
+    LOBE_FRESNEL_FIT_DIELECTRIC (relative IOR 1.2-2, relative to the Fresnel) against today's lobe averages
+    (alpha 0.02-1, views 0-85 degrees): within their documented level, a refit no better by more than a little,
+    and more than ten times closer than the Fresnel at the view itself. The lab's average reaches F(cos_o) for a
+    smooth lobe (an independent limit of its integrator)."""
+    t = G.lobe_fresnel_table(kind)
+    shipped = np.abs(G.lobe_fresnel_errors(t, kind=kind))
+    refit = np.abs(G.lobe_fresnel_errors(t, G.fit_lobe_cos(t, kind, iterations=60), kind))
+    at_view = np.abs(G.lobe_fresnel_errors(t, (0.0, 1.0, 0.0, 1.0), kind))  # s = t = 0: the cosine is cos_o
+    level = {"conductor": (0.004, 0.03), "dielectric": (0.035, 0.35)}[kind]
+    assert shipped.mean() <= level[0] and shipped.max() <= level[1], (shipped.mean(), shipped.max())
     assert shipped.mean() <= 1.1 * refit.mean() + 2e-4, f"rerun python -m lama_lab.ggx_albedo: {shipped.mean()}"
-    assert at_view.mean() > 10.0 * shipped.mean() and at_view.max() > 0.3, (at_view.mean(), at_view.max())
+    assert at_view.mean() > 10.0 * shipped.mean(), (at_view.mean(), shipped.mean())
     a, c = np.meshgrid(G.LOBE_ALPHAS, G.LOBE_COS, indexing="ij")
-    np.testing.assert_allclose(evaluate(F.lobe_fresnel_cos, cos_o=c, alpha=a), G.fitted_cos(F.LOBE_FRESNEL_FIT),
-                               atol=1e-12)
-    n, k = GOLD_UNDER_22
+    name = {"conductor": F.lobe_fresnel_cos, "dielectric": F.lobe_fresnel_cos_dielectric}[kind]
+    np.testing.assert_allclose(evaluate(name, cos_o=c, alpha=a), G.fitted_cos(G.shipped_fit(kind)), atol=1e-12)
+    f = G._fresnels(kind)[0]
     for c in (1.0, 0.5, 0.1):
-        np.testing.assert_allclose(G.lobe_fresnel(c, 1e-4, n, k), exact.fresnel_conductor(c, n, k), atol=2e-4)
+        np.testing.assert_allclose(G.lobe_fresnel(c, 1e-4, f), f(np.array(c)), atol=2e-4)
 
 
 @pytest.mark.unit
 def test_05_drawn_fresnel_limits():
     """Without a coat exactly 1 (Cycles' own closure); for a smooth lobe 1 within 0.002; for a wide one below 1
     at normal view (its facets meet the light further from the normal, where gold reflects more) and above it
-    at grazing, the more so the wider."""
+    at grazing, the more so the wider. A dielectric base's ratio likewise, and 1 where it is no interface (eta 1)."""
     n, k = GOLD_UNDER_22
     c = np.array([1.0, 0.7, 0.3, 0.1])
     for a in (0.0, 0.2, 1.0):
@@ -118,6 +120,19 @@ def test_05_drawn_fresnel_limits():
     wide = evaluate(F.drawn_fresnel, cos_o=c, view_eta=2.2, alpha=0.5, n=n, k=k)
     assert np.all(wide[0] < narrow[0]) and np.all(narrow[0] < 1.0), (narrow[0], wide[0])
     assert np.all(wide[-1] > narrow[-1]) and np.all(narrow[-1] > 1.0), (narrow[-1], wide[-1])
+    # a dielectric base (seen_fresnel_dielectric, one ratio with the refracted angle's Fresnel): 1 without a coat
+    # or an interface; for a smooth lobe the ratio to the refracted angle's Fresnel alone; a wide one brighter at
+    # grazing
+    for eta in (1.0, 1.47):
+        np.testing.assert_array_equal(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=1.0, eta=eta,
+                                               alpha=0.5), 1.0)
+    np.testing.assert_array_equal(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.0, alpha=0.5),
+                                  1.0)
+    t = evaluate(F.fresnel_dielectric, cos_i=evaluate(F.refracted_cos, cos_o=c, eta=2.2), eta=1.47)
+    np.testing.assert_allclose(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=1e-5),
+                               t / evaluate(F.fresnel_dielectric, cos_i=c, eta=1.47), rtol=3e-3)
+    narrow, wide = (evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=a) for a in (0.2, 0.5))
+    assert wide[-1] > narrow[-1], (narrow, wide)
 
 
 def test_06_cycles_conductor_applies_its_lobes_fresnel(scene, tmp_path):

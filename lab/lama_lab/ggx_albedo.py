@@ -18,7 +18,7 @@ from lama_layers.core import presets
 from lama_layers.core.physics import formulas as F
 
 from . import exact
-from .escape import _strata, least_squares, sample_visible_normal
+from .escape import _fresnel, _strata, least_squares, sample_visible_normal
 from .stochastic import _lambda
 
 ALPHAS = tuple(np.round(np.linspace(0.1, 1.0, 19), 3))
@@ -61,22 +61,34 @@ def fit(values, alphas=ALPHAS, start=None, iterations=300):
     return least_squares(res, start if start is not None else F.GGX_EAVG_FIT, iterations)
 
 
-# -- the Fresnel a conductor lobe applies over its facets (formulas.LOBE_FRESNEL_FIT) ----------------------------
+# -- the Fresnel a microfacet lobe applies over its facets (formulas.LOBE_FRESNEL_FIT, _DIELECTRIC) --------------
 
-# Cycles' microfacet conductor closure takes the Fresnel at each visible facet, F(h . wi), so its albedo is about
-# E(mu) times the Fresnel averaged over the lobe, not F(mu) at the view: at normal view a wide lobe's facets meet
-# the light further from the normal, at grazing nearer to it. The layer divides the closure's Fresnel at the view
-# out and puts in the one the metal has under the coat (formulas.seen_fresnel_conductor); formulas.drawn_fresnel
-# makes the divisor the lobe's own. The lobe's average equals F at one cosine for every channel and metal within
-# about 0.01 (lobe_fresnel_cos), which the fit gives from the view and alpha alone.
+# Cycles' microfacet closures take the Fresnel at each visible facet, F(h . wi), so a lobe's albedo is about E(mu)
+# times its Fresnel averaged over the lobe, not F(mu) at the view: at normal view a wide lobe's facets meet the light
+# further from the normal, at grazing nearer to it. The layer divides the closure's Fresnel at the view out and puts
+# in the one the base has under the coat (formulas.seen_fresnel_conductor, seen_fresnel_dielectric);
+# formulas.drawn_fresnel and seen_fresnel_dielectric make the divisor the lobe's own. The lobe's average is F at
+# one cosine, which a fit gives from the view and alpha alone: one for conductors (every channel and metal alike,
+# fitted in the Fresnel), one for a dielectric's reflection (fitted relative to it: it is small near the normal).
 LOBE_METALS = tuple((metal, eta) for metal in ("gold", "copper") for eta in (1.5, 2.2, 3.0))
+LOBE_DIELECTRICS = (1.2, 1.36, 1.47, 1.5, 2.0)  # a closure's relative IOR (glass_eta: 1.5 glass under 1.1-3 coats)
 LOBE_ALPHAS = (0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
 LOBE_COS = (1.0, 0.9, 0.8, 0.6, 0.4, 0.25, 0.15, 0.08)
+LOBE_KINDS = ("conductor", "dielectric")
 
 
-def lobe_fresnel(cos_o, alpha, n, k, strata=120):
-    """The white-weighted average of the conductor Fresnel F(h . wi) over a GGX lobe's single scattering at a view
-    cosine: sum F G2/G1 / sum G2/G1 over visible normals (as single_scatter_albedo samples them), per channel."""
+def _fresnels(kind):
+    """Per material of the kind, its Fresnel as a function of the cosine, with a channel axis last."""
+    if kind == "conductor":
+        return [lambda c, n=n, k=k: exact.fresnel_conductor(c, n, k)
+                for n, k in (tuple(np.array(v) / eta for v in presets.conductor(metal)) for metal, eta in LOBE_METALS)]
+    return [lambda c, eta=eta: _fresnel(np.asarray(c, float), eta)[..., None] for eta in LOBE_DIELECTRICS]
+
+
+def lobe_fresnel(cos_o, alpha, fresnel, strata=120):
+    """The white-weighted average of a Fresnel F(h . wi) (``fresnel``: cosine -> (..., channels)) over a GGX lobe's
+    single scattering at a view cosine: sum F G2/G1 / sum G2/G1 over visible normals (as single_scatter_albedo
+    samples them), per channel."""
     u1, u2 = _strata(strata)
     wo = np.broadcast_to(np.array([np.sqrt(max(1.0 - cos_o * cos_o, 0.0)), 0.0, cos_o]), (u1.size, 3))
     m = sample_visible_normal(wo, alpha, u1, u2)
@@ -85,18 +97,13 @@ def lobe_fresnel(cos_o, alpha, n, k, strata=120):
     up = wi[..., 2] > 0.0
     lo, li = _lambda(cos_o, alpha), _lambda(np.where(up, wi[..., 2], 1.0), alpha)
     g = np.where(up, (1.0 + lo) / (1.0 + lo + li), 0.0)
-    f = exact.fresnel_conductor(np.clip(c, 0.0, 1.0), n, k)
+    f = fresnel(np.clip(c, 1e-6, 1.0))
     return (g[:, None] * f).sum(0) / g.sum()
 
 
-def _metal(metal, eta):
-    return tuple(np.array(v) / eta for v in presets.conductor(metal))
-
-
-def lobe_fresnel_table(metals=LOBE_METALS, alphas=LOBE_ALPHAS, cos_o=LOBE_COS):
-    """lobe_fresnel per metal (relative to a coat of IOR eta), alpha and view: (metals, alphas, views, RGB).
-    Deterministic."""
-    return np.array([[[lobe_fresnel(c, a, *_metal(*m)) for c in cos_o] for a in alphas] for m in metals])
+def lobe_fresnel_table(kind="conductor", alphas=LOBE_ALPHAS, cos_o=LOBE_COS):
+    """lobe_fresnel per material of the kind, alpha and view: (materials, alphas, views, channels). Deterministic."""
+    return np.array([[[lobe_fresnel(c, a, f) for c in cos_o] for a in alphas] for f in _fresnels(kind)])
 
 
 def fitted_cos(theta, alphas=LOBE_ALPHAS, cos_o=LOBE_COS):
@@ -108,17 +115,23 @@ def fitted_cos(theta, alphas=LOBE_ALPHAS, cos_o=LOBE_COS):
     return np.sqrt((mu * mu + s) / (1.0 + s)) * (1.0 - t)
 
 
-def lobe_fresnel_errors(t, theta=None, metals=LOBE_METALS):
-    """F at the fitted cosine minus the lobe's average, per metal, alpha, view and channel (the shape of t)."""
-    c = fitted_cos(theta if theta is not None else F.LOBE_FRESNEL_FIT)
-    return np.array([exact.fresnel_conductor(c, *_metal(*m)) for m in metals]) - t
+def shipped_fit(kind):
+    return F.LOBE_FRESNEL_FIT if kind == "conductor" else F.LOBE_FRESNEL_FIT_DIELECTRIC
 
 
-def fit_lobe_cos(t, start=None, iterations=200):
-    """Least squares of LOBE_FRESNEL_FIT's four constants to lobe_fresnel_table, in the Fresnel (every metal and
-    channel alike: the cosine itself is ill-defined where a Fresnel is flat, near the normal)."""
-    return least_squares(lambda x: lobe_fresnel_errors(t, x).ravel(),
-                         start if start is not None else F.LOBE_FRESNEL_FIT, iterations)
+def lobe_fresnel_errors(t, theta=None, kind="conductor"):
+    """F at the fitted cosine minus the lobe's average (the shape of t): absolute for conductors, relative to the
+    average (at least 0.02) for dielectrics."""
+    c = fitted_cos(theta if theta is not None else shipped_fit(kind))
+    d = np.array([f(c) for f in _fresnels(kind)]) - t
+    return d if kind == "conductor" else d / np.maximum(t, 0.02)
+
+
+def fit_lobe_cos(t, kind="conductor", start=None, iterations=200):
+    """Least squares of the four constants to lobe_fresnel_table(kind), in lobe_fresnel_errors' terms (in the
+    Fresnel: the cosine itself is ill-defined where a Fresnel is flat, near the normal)."""
+    return least_squares(lambda x: lobe_fresnel_errors(t, x, kind).ravel(),
+                         start if start is not None else shipped_fit(kind), iterations)
 
 
 if __name__ == "__main__":
@@ -129,10 +142,10 @@ if __name__ == "__main__":
     for a, e, s in zip(ALPHAS, t, shipped, strict=True):
         print(f"{a:5.3f}  {e:.4f}  {s:.4f}")
     print("refit:", tuple(round(float(x), 4) for x in th), "max |error|", float(np.abs(fitted(th, ALPHAS) - t).max()))
-    lf = lobe_fresnel_table()
-    lc = fit_lobe_cos(lf)
-    at_view = np.abs(lobe_fresnel_errors(lf, (0.0, 1.0, 0.0, 1.0)))  # s = t = 0: F at the view itself
-    for label, theta in (("shipped", F.LOBE_FRESNEL_FIT), ("refit  ", lc)):
-        e = np.abs(lobe_fresnel_errors(lf, theta))
-        print(f"LOBE_FRESNEL_FIT {label}", tuple(round(float(x), 4) for x in theta), f"Fresnel mean |error| "
-              f"{e.mean():.4f} max {e.max():.4f} (at the view: {at_view.mean():.4f} / {at_view.max():.4f})")
+    for kind in LOBE_KINDS:
+        lf = lobe_fresnel_table(kind)
+        at_view = np.abs(lobe_fresnel_errors(lf, (0.0, 1.0, 0.0, 1.0), kind))  # s = t = 0: F at the view itself
+        for label, theta in (("shipped", shipped_fit(kind)), ("refit  ", fit_lobe_cos(lf, kind))):
+            e = np.abs(lobe_fresnel_errors(lf, theta, kind))
+            print(f"lobe Fresnel, {kind} {label}", tuple(round(float(x), 4) for x in theta), f"mean |error| "
+                  f"{e.mean():.4f} max {e.max():.4f} (at the view: {at_view.mean():.4f} / {at_view.max():.4f})")

@@ -545,12 +545,20 @@ color lama_seen_fresnel_conductor(float cos_o, float view_eta, color n, color k)
 
 // The cosine at which a conductor's Fresnel equals what Cycles' GGX conductor closure (alpha) applies at a view
 // cos_o: it takes F(h . wi) at each visible facet, so a wide lobe seen at the normal meets the light further from
-// it, seen at grazing nearer to it (alpha 0.4: 0.91 at normal view, 0.48 at cos_o 0.1). LOBE_FRESNEL_FIT: the
+// it, seen at grazing nearer to it (alpha 0.4: about 0.94 at normal view, 0.48 at cos_o 0.1). LOBE_FRESNEL_FIT: the
 // Fresnel there within 0.0035 of the lobe's average on average, 0.027 at most (0.054 and 0.52 at cos_o itself).
 float lama_lobe_fresnel_cos(float cos_o, float alpha)
 {
     float s = 1.3327 * pow(max(alpha, 1e-06), 1.5066);
     return sqrt(((clamp(cos_o, 0.0, 1.0) * clamp(cos_o, 0.0, 1.0)) + s) / (1.0 + s)) * (1.0 - (0.1196 * pow(max(alpha, 1e-06), 0.7297)));
+}
+
+// lobe_fresnel_cos for a dielectric's reflection (LOBE_FRESNEL_FIT_DIELECTRIC): the Fresnel there within 3 % of
+// the lobe's average on average (12 % at cos_o itself).
+float lama_lobe_fresnel_cos_dielectric(float cos_o, float alpha)
+{
+    float s = 0.6521 * pow(max(alpha, 1e-06), 1.3202);
+    return sqrt(((clamp(cos_o, 0.0, 1.0) * clamp(cos_o, 0.0, 1.0)) + s) / (1.0 + s)) * (1.0 - (0.1082 * pow(max(alpha, 1e-06), 0.5491)));
 }
 
 // The factor that makes a conductor lobe drawn at alpha under a coat apply the Fresnel at the view,
@@ -564,10 +572,14 @@ color lama_drawn_fresnel(float cos_o, float view_eta, float alpha, color n, colo
     return (view_eta > 1.0001) ? lama_fresnel_conductor(clamp(cos_o, 0.0001, 1.0), n, k) / max(lama_fresnel_conductor(lama_lobe_fresnel_cos(cos_o, alpha), n, k), 0.0001) : color(1.0);
 }
 
-// As seen_fresnel_conductor, for a dielectric base of relative IOR eta (1 when it is no interface).
-float lama_seen_fresnel_dielectric(float cos_o, float view_eta, float eta)
+// As seen_fresnel_conductor, for a dielectric base of relative IOR eta whose closure is drawn at alpha, in one
+// ratio: the Fresnel at the refracted angle over the one its drawn lobe applies, its lobe's average
+// (lobe_fresnel_cos_dielectric; as drawn_fresnel for a conductor). 1 without a coat or where it is no interface.
+// (The view's Fresnel as the divisor left the albedo check's glass bases 0.0106 and rough glass 0.0122 from the
+// walk, too dark at grazing.)
+float lama_seen_fresnel_dielectric(float cos_o, float view_eta, float eta, float alpha)
 {
-    return (view_eta > 1.0001) ? (abs(eta - 1.0) > 1e-06) ? clamp(lama_fresnel_dielectric(lama_refracted_cos(cos_o, view_eta), eta) / max(lama_fresnel_dielectric(cos_o, eta), 0.0001), 0.0, 1.0) : 1.0 : 1.0;
+    return ((view_eta > 1.0001) * (abs(eta - 1.0) > 1e-06)) ? lama_fresnel_dielectric(lama_refracted_cos(cos_o, view_eta), eta) / max(lama_fresnel_dielectric(lama_lobe_fresnel_cos_dielectric(cos_o, alpha), eta), 0.0001) : 1.0;
 }
 
 // Normal-incidence reflectance tint ((n-1)^2 + k^2) / ((n+1)^2 + k^2): the conductor's albedo

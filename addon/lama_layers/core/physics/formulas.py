@@ -640,23 +640,37 @@ def seen_fresnel_conductor(o, cos_o: FLOAT, view_eta: FLOAT, n: COLOR, k: COLOR)
     return o.select(o.gt(view_eta, 1.0 + ETA_EPS), ratio, o.color(1.0))
 
 
-# The Fresnel a conductor closure applies over its lobe, as F at one cosine, sqrt((cos_o^2 + s) / (1 + s)) (1 - t),
-# s = s1 alpha^p1, t = t1 alpha^p2: LOBE_FRESNEL_FIT = (s1, p1, t1, p2), lab/lama_lab/ggx_albedo.py's fit to the
-# lobe's average for gold and copper under coats of IOR 1.5-3 (tests/test_ggx_albedo.py checks it is current).
+# The Fresnel a microfacet closure applies over its lobe, as F at one cosine, sqrt((cos_o^2 + s) / (1 + s)) (1 - t),
+# s = s1 alpha^p1, t = t1 alpha^p2: (s1, p1, t1, p2) fitted in lab/lama_lab/ggx_albedo.py to the lobe's average,
+# for a conductor (gold and copper under coats of IOR 1.5-3) and a dielectric (relative IOR 1.2-2): a dielectric's
+# Fresnel rises later and more steeply toward grazing, so it takes its own constants (the conductor's are 0.11 off
+# it on average, relatively). tests/test_ggx_albedo.py checks both are current.
 LOBE_FRESNEL_FIT = (1.3327, 1.5066, 0.1196, 0.7297)
+LOBE_FRESNEL_FIT_DIELECTRIC = (0.6521, 1.3202, 0.1082, 0.5491)
+
+
+def _lobe_cos(o, cos_o, alpha, fit):
+    s1, p1, t1, p2 = fit
+    a = o.max(alpha, 1e-6)
+    s = o.let("s", s1 * o.pow(a, p1))
+    c = o.clamp(cos_o, 0.0, 1.0)
+    return o.sqrt((c * c + s) / (1.0 + s)) * (1.0 - t1 * o.pow(a, p2))
 
 
 @formula
 def lobe_fresnel_cos(o, cos_o: FLOAT, alpha: FLOAT) -> FLOAT:
     """The cosine at which a conductor's Fresnel equals what Cycles' GGX conductor closure (alpha) applies at a view
     cos_o: it takes F(h . wi) at each visible facet, so a wide lobe seen at the normal meets the light further from
-    it, seen at grazing nearer to it (alpha 0.4: 0.91 at normal view, 0.48 at cos_o 0.1). LOBE_FRESNEL_FIT: the
+    it, seen at grazing nearer to it (alpha 0.4: about 0.94 at normal view, 0.48 at cos_o 0.1). LOBE_FRESNEL_FIT: the
     Fresnel there within 0.0035 of the lobe's average on average, 0.027 at most (0.054 and 0.52 at cos_o itself)."""
-    s1, p1, t1, p2 = LOBE_FRESNEL_FIT
-    a = o.max(alpha, 1e-6)
-    s = o.let("s", s1 * o.pow(a, p1))
-    c = o.clamp(cos_o, 0.0, 1.0)
-    return o.sqrt((c * c + s) / (1.0 + s)) * (1.0 - t1 * o.pow(a, p2))
+    return _lobe_cos(o, cos_o, alpha, LOBE_FRESNEL_FIT)
+
+
+@formula
+def lobe_fresnel_cos_dielectric(o, cos_o: FLOAT, alpha: FLOAT) -> FLOAT:
+    """lobe_fresnel_cos for a dielectric's reflection (LOBE_FRESNEL_FIT_DIELECTRIC): the Fresnel there within 3 % of
+    the lobe's average on average (12 % at cos_o itself)."""
+    return _lobe_cos(o, cos_o, alpha, LOBE_FRESNEL_FIT_DIELECTRIC)
 
 
 @formula
@@ -673,12 +687,16 @@ def drawn_fresnel(o, cos_o: FLOAT, view_eta: FLOAT, alpha: FLOAT, n: COLOR, k: C
 
 
 @formula
-def seen_fresnel_dielectric(o, cos_o: FLOAT, view_eta: FLOAT, eta: FLOAT) -> FLOAT:
-    """As seen_fresnel_conductor, for a dielectric base of relative IOR eta (1 when it is no interface)."""
-    ratio = o.clamp(fresnel_dielectric(o, refracted_cos(o, cos_o, view_eta), eta) /
-                    o.max(fresnel_dielectric(o, cos_o, eta), 1e-4), 0.0, 1.0)
+def seen_fresnel_dielectric(o, cos_o: FLOAT, view_eta: FLOAT, eta: FLOAT, alpha: FLOAT) -> FLOAT:
+    """As seen_fresnel_conductor, for a dielectric base of relative IOR eta whose closure is drawn at alpha, in one
+    ratio: the Fresnel at the refracted angle over the one its drawn lobe applies, its lobe's average
+    (lobe_fresnel_cos_dielectric; as drawn_fresnel for a conductor). 1 without a coat or where it is no interface.
+    (The view's Fresnel as the divisor left the albedo check's glass bases 0.0106 and rough glass 0.0122 from the
+    walk, too dark at grazing.)"""
+    t = fresnel_dielectric(o, refracted_cos(o, cos_o, view_eta), eta)
+    lobe = fresnel_dielectric(o, lobe_fresnel_cos_dielectric(o, cos_o, alpha), eta)
     interface = o.gt(o.abs(eta - 1.0), 1e-6)
-    return o.select(o.gt(view_eta, 1.0 + ETA_EPS), o.select(interface, ratio, 1.0), 1.0)
+    return o.select(o.gt(view_eta, 1.0 + ETA_EPS) * interface, t / o.max(lobe, 1e-4), 1.0)
 
 
 # -- what the bundle tells a layer about a material -----------------------------------------------------
