@@ -554,7 +554,7 @@ float lama_lobe_fresnel_cos(float cos_o, float alpha)
 }
 
 // lobe_fresnel_cos for a dielectric's reflection (LOBE_FRESNEL_FIT_DIELECTRIC): the Fresnel there within 3 % of
-// the lobe's average on average (12 % at cos_o itself).
+// the lobe's average on average (F at cos_o itself is 0.12 off on average, several times the average at grazing).
 float lama_lobe_fresnel_cos_dielectric(float cos_o, float alpha)
 {
     float s = 0.6521 * pow(max(alpha, 1e-06), 1.3202);

@@ -669,7 +669,7 @@ def lobe_fresnel_cos(o, cos_o: FLOAT, alpha: FLOAT) -> FLOAT:
 @formula
 def lobe_fresnel_cos_dielectric(o, cos_o: FLOAT, alpha: FLOAT) -> FLOAT:
     """lobe_fresnel_cos for a dielectric's reflection (LOBE_FRESNEL_FIT_DIELECTRIC): the Fresnel there within 3 % of
-    the lobe's average on average (12 % at cos_o itself)."""
+    the lobe's average on average (F at cos_o itself is 0.12 off on average, several times the average at grazing)."""
     return _lobe_cos(o, cos_o, alpha, LOBE_FRESNEL_FIT_DIELECTRIC)
 
 
