@@ -48,32 +48,14 @@ def test_03_cycles_closures_darken_as_the_model_says(scene, tmp_path):
     Glossy BSDF of that copper's colour, in a white furnace at normal view: the albedo is f M(f, alpha)
     (measured within 0.006 at alpha 0.16, 0.24, 0.48; the lobe's Fresnel f, or its colour, at normal
     incidence; Blender 5.0.1, 96 px, 32 spp) -- up to 18 % below f in blue at alpha 0.48."""
-    import bpy
-
-    from lama_lab import probe
-    from lama_lab import truth_furnace as TF
-
     n, k = (np.array(v) / 1.5 for v in presets.conductor("copper"))
     f = evaluate(F.fresnel_conductor, cos_i=1.0, n=n, k=k)
-    for node in ("ShaderNodeBsdfMetallic", "ShaderNodeBsdfAnisotropic"):
+    for color in (None, f):  # Cycles' conductor closure of that n, k; a Glossy BSDF of colour f
         for alpha in (0.16, 0.48):
-            mat = bpy.data.materials.new(f"{node} {alpha}")
-            nt = mat.node_tree
-            nt.nodes.clear()
-            lobe = nt.nodes.new(node)
-            lobe.distribution = "MULTI_GGX"
-            if node == "ShaderNodeBsdfMetallic":
-                lobe.fresnel_type = "PHYSICAL_CONDUCTOR"
-                lobe.inputs["IOR"].default_value = tuple(n)
-                lobe.inputs["Extinction"].default_value = tuple(k)
-            else:
-                lobe.inputs["Color"].default_value = (*f, 1.0)
-            lobe.inputs["Roughness"].default_value = float(np.sqrt(alpha))
-            nt.links.new(lobe.outputs[0], nt.nodes.new("ShaderNodeOutputMaterial").inputs[0])
-            probe.build(scene, mat, kind="furnace", resolution=128, samples=32, seed=0)
-            got = TF.read_views(TF._render(scene, str(tmp_path / "f.exr")), (0.0,))[0]
+            got = _furnace_views(scene, tmp_path, alpha, (0.0,), n, k, color)[0]
             expect = f * evaluate(F.multiscatter_fresnel, fresnel=f, alpha=alpha)
-            np.testing.assert_allclose(got, expect, atol=0.012, err_msg=f"{node} alpha {alpha}")
+            lobe = "conductor" if color is None else "glossy"
+            np.testing.assert_allclose(got, expect, atol=0.012, err_msg=f"{lobe} alpha {alpha}")
             if alpha > 0.4:
                 assert got[2] < 0.85 * f[2], (got, f)
 
@@ -142,40 +124,48 @@ def test_06_cycles_conductor_applies_its_lobes_fresnel(scene, tmp_path):
     coloured with F at the view, blue is -5 % at 45 and -38 % at 70 degrees (Blender 5.0.1, 128 px, 32 spp).
     The two closures differ only in where the Fresnel is taken and in their F_ms darkening (the conductor's from
     its hemispherical average, the glossy's from its colour: most of the few per cent left in blue)."""
-    import bpy
-
-    from lama_lab import probe
-    from lama_lab import truth_furnace as TF
-
     n, k = GOLD_UNDER_22
     alpha, views = 0.5, (0.0, 45.0, 70.0)
     mu = np.cos(np.radians(views))
 
-    def furnace(node, color=None):
-        mat = bpy.data.materials.new(node)
-        nt = mat.node_tree
-        nt.nodes.clear()
-        lobe = nt.nodes.new(node)
-        lobe.distribution = "MULTI_GGX"
-        if color is None:
-            lobe.fresnel_type = "PHYSICAL_CONDUCTOR"
-            lobe.inputs["IOR"].default_value = tuple(n)
-            lobe.inputs["Extinction"].default_value = tuple(k)
-        else:
-            lobe.inputs["Color"].default_value = (*color, 1.0)
-        lobe.inputs["Roughness"].default_value = float(np.sqrt(alpha))
-        nt.links.new(lobe.outputs[0], nt.nodes.new("ShaderNodeOutputMaterial").inputs[0])
-        probe.build(scene, mat, kind="furnace", resolution=128, samples=32, seed=0)
-        return TF.read_views(TF._render(scene, str(tmp_path / "f.exr")), views)
+    def furnace(color=None):
+        return _furnace_views(scene, tmp_path, alpha, views, n, k, color)
 
-    metal = furnace("ShaderNodeBsdfMetallic")
+    metal = furnace()
     at_lobe = evaluate(F.fresnel_conductor, cos_i=evaluate(F.lobe_fresnel_cos, cos_o=mu, alpha=alpha), n=n, k=k)
     at_view = evaluate(F.fresnel_conductor, cos_i=mu, n=n, k=k)
     for i, v in enumerate(views):
-        lobe = furnace("ShaderNodeBsdfAnisotropic", at_lobe[i])[i]
-        view = furnace("ShaderNodeBsdfAnisotropic", at_view[i])[i]
+        lobe = furnace(at_lobe[i])[i]
+        view = furnace(at_view[i])[i]
         np.testing.assert_allclose(metal[i] / lobe, 1.0, atol=0.045, err_msg=f"{v} degrees")
         if v > 0.0:
             assert abs(metal[i][2] / lobe[2] - 1.0) < 0.5 * abs(metal[i][2] / view[2] - 1.0), (v, metal[i], lobe, view)
         if v == 70.0:
             assert metal[i][2] / view[2] < 0.75, (metal[i], view)
+
+
+def _furnace_views(scene, tmp_path, alpha, views, n, k, color=None):
+    """A multi-GGX lobe of this alpha in Cycles' white furnace, its albedo at the views (views x RGB): Cycles'
+    conductor closure of complex IOR n + ik (Metallic BSDF, physical conductor) when color is None, else a Glossy
+    BSDF of that colour."""
+    import bpy
+
+    from lama_lab import probe
+    from lama_lab import truth_furnace as TF
+
+    node = "ShaderNodeBsdfMetallic" if color is None else "ShaderNodeBsdfAnisotropic"
+    mat = bpy.data.materials.new(f"{node} {alpha}")
+    nt = mat.node_tree
+    nt.nodes.clear()
+    lobe = nt.nodes.new(node)
+    lobe.distribution = "MULTI_GGX"
+    if color is None:
+        lobe.fresnel_type = "PHYSICAL_CONDUCTOR"
+        lobe.inputs["IOR"].default_value = tuple(n)
+        lobe.inputs["Extinction"].default_value = tuple(k)
+    else:
+        lobe.inputs["Color"].default_value = (*color, 1.0)
+    lobe.inputs["Roughness"].default_value = float(np.sqrt(alpha))
+    nt.links.new(lobe.outputs[0], nt.nodes.new("ShaderNodeOutputMaterial").inputs[0])
+    probe.build(scene, mat, kind="furnace", resolution=128, samples=32, seed=0)
+    return TF.read_views(TF._render(scene, str(tmp_path / "f.exr")), views)

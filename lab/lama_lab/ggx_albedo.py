@@ -24,16 +24,23 @@ from .stochastic import _lambda
 ALPHAS = tuple(np.round(np.linspace(0.1, 1.0, 19), 3))
 
 
-def single_scatter_albedo(cos_o, alpha, n=160):
-    """E(mu): the white GGX lobe's single-scattering albedo at a view cosine (Smith height-correlated
-    shadowing; visible normals sampled on n x n strata, weight G2 / G1)."""
+def _single_scatter(cos_o, alpha, n):
+    """A GGX lobe's single scattering at a view cosine: visible normals sampled on n x n strata, each with the
+    cosine wo . m at which it reflects and its weight G2 / G1 (Smith height-correlated; 0 below the horizon)."""
     u1, u2 = _strata(n)
     wo = np.broadcast_to(np.array([np.sqrt(max(1.0 - cos_o * cos_o, 0.0)), 0.0, cos_o]), (u1.size, 3))
     m = sample_visible_normal(wo, alpha, u1, u2)
-    wi = 2.0 * np.sum(wo * m, -1, keepdims=True) * m - wo
+    c = np.sum(wo * m, -1)
+    wi = 2.0 * c[..., None] * m - wo
     up = wi[..., 2] > 0.0
     lo, li = _lambda(cos_o, alpha), _lambda(np.where(up, wi[..., 2], 1.0), alpha)
-    return float(np.mean(np.where(up, (1.0 + lo) / (1.0 + lo + li), 0.0)))
+    return c, np.where(up, (1.0 + lo) / (1.0 + lo + li), 0.0)
+
+
+def single_scatter_albedo(cos_o, alpha, n=160):
+    """E(mu): the white GGX lobe's single-scattering albedo at a view cosine (the mean of _single_scatter's
+    weights)."""
+    return float(np.mean(_single_scatter(cos_o, alpha, n)[1]))
 
 
 def average_albedo(alpha, n_mu=48, n=120):
@@ -87,16 +94,9 @@ def _fresnels(kind):
 
 def lobe_fresnel(cos_o, alpha, fresnel, strata=120):
     """The white-weighted average of a Fresnel F(h . wi) (``fresnel``: cosine -> (..., channels)) over a GGX lobe's
-    single scattering at a view cosine: sum F G2/G1 / sum G2/G1 over visible normals (as single_scatter_albedo
-    samples them), per channel."""
-    u1, u2 = _strata(strata)
-    wo = np.broadcast_to(np.array([np.sqrt(max(1.0 - cos_o * cos_o, 0.0)), 0.0, cos_o]), (u1.size, 3))
-    m = sample_visible_normal(wo, alpha, u1, u2)
-    c = np.sum(wo * m, -1)
-    wi = 2.0 * c[..., None] * m - wo
-    up = wi[..., 2] > 0.0
-    lo, li = _lambda(cos_o, alpha), _lambda(np.where(up, wi[..., 2], 1.0), alpha)
-    g = np.where(up, (1.0 + lo) / (1.0 + lo + li), 0.0)
+    single scattering at a view cosine: sum F G2/G1 / sum G2/G1 over _single_scatter's visible normals, per
+    channel."""
+    c, g = _single_scatter(cos_o, alpha, strata)
     f = fresnel(np.clip(c, 1e-6, 1.0))
     return (g[:, None] * f).sum(0) / g.sum()
 
