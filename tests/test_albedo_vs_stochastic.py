@@ -12,12 +12,15 @@ cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Ble
 |error| over slabs x 6 views x RGB):
 
     backend mode            all              views 0-75       coats of roughness 0
-    osl     ROUGH_COATING   0.0168 / 0.1108  0.0151 / 0.0949  0.0015 / 0.0088
-    osl     SMOOTH_COATING  0.0195 / 0.1673  0.0184 / 0.1673  0.0015 / 0.0088
-    native  ROUGH_COATING   0.0187 / 0.1145  0.0159 / 0.0743  0.0020 / 0.0097
-    native  SMOOTH_COATING  0.0233 / 0.1677  0.0216 / 0.1677  0.0020 / 0.0097
+    osl     ROUGH_COATING   0.0119 / 0.1022  0.0097 / 0.0883  0.0007 / 0.0071
+    osl     SMOOTH_COATING  0.0157 / 0.1012  0.0141 / 0.1012  0.0007 / 0.0071
+    native  ROUGH_COATING   0.0129 / 0.0859  0.0096 / 0.0399  0.0011 / 0.0043
+    native  SMOOTH_COATING  0.0180 / 0.0897  0.0159 / 0.0897  0.0011 / 0.0043
 
-(at 5e02dd1, the escape model rebuilt: docs/NOTES.md. Before it, at 4d84ca7: OSL Rough 0.0194 / 0.1290 (0.0170 /
+(with the rough coat's absorption path, its totally reflected light and the trapped light's escape through it:
+docs/NOTES.md. Before them, at 1fe3d87: OSL Rough 0.0167 / 0.1108, Smooth 0.0195 / 0.1680, native Rough
+0.0187 / 0.1144, Smooth 0.0233 / 0.1684.
+At 5e02dd1, the escape model rebuilt: docs/NOTES.md. Before it, at 4d84ca7: OSL Rough 0.0194 / 0.1290 (0.0170 /
 0.1109 at 0-75), Smooth 0.0222 / 0.1677, native Rough 0.0209 / 0.1357 (0.0181 / 0.0931), Smooth 0.0258 / 0.1680.
 At 4d84ca7, the lobe energy: a metal's lobes drawn wider than the metal no longer darken as a rougher one.
 That raised this subset's levels, which is mostly rough gold, while the full grid's Rough Coating improved
@@ -35,12 +38,13 @@ native Rough 0.0179 / 0.1757, Smooth 0.0372 / 0.3722; with the rough coat's esca
 Rough 0.0140 / 0.1614, Smooth 0.0200 / 0.2130, native Rough 0.0183 / 0.1689, Smooth 0.0250 / 0.2215; with
 the lobe energy: OSL Rough 0.0134 / 0.1616, Smooth 0.0204 / 0.2130, native Rough 0.0152 / 0.1699, Smooth
 0.0260 / 0.2215; with the escape model rebuilt: OSL Rough 0.0129 / 0.1666, Smooth 0.0195 / 0.2126, native Rough
-0.0143 / 0.1714, Smooth 0.0245 / 0.2215 (docs/albedo_check.md). What is left: metals under rough, tinted,
-low-IOR coats at 65-85 deg and under 0.6-rough dense coats, the escape share at oblique views under dense
-coats, and Smooth Coating under rough coats (it does not roughen the base, by definition). Bare bases with an
-exact answer (Lambert, smooth gold, smooth glass) agree with the reference to 1e-3 at every view, 85 included:
-the probe and its reading are exact; the errors are the layering's (and, for rough bases, up to 0.03 at
-85 deg, Cycles' own multiple-scattering GGX closures).
+0.0143 / 0.1714, Smooth 0.0245 / 0.2215; with the rough coat's path, total reflection and escape: OSL Rough
+0.0095 / 0.1208, Smooth 0.0129 / 0.1533, native Rough 0.0120 / 0.0963, Smooth 0.0162 / 0.1675 (docs/albedo_check.md).
+What is left: glass under 0.6-rough dense coats (its total internal reflection), metals under 0.3-rough coats at
+65-85 deg and under 0.6-rough dense coats near the normal, and Smooth Coating under rough coats (it does not roughen
+the base, by definition). Bare bases with an exact answer (Lambert, smooth gold, smooth glass) agree with the
+reference to 1e-3 at every view, 85 included: the probe and its reading are exact; the errors are the layering's
+(and, for rough bases, up to 0.03 at 85 deg, Cycles' own multiple-scattering GGX closures).
 """
 
 import numpy as np
@@ -75,20 +79,20 @@ SUBSET = (
 # whichever is larger (renders are deterministic for a seed; the margin is for other Blender builds).
 # Lower the numbers when the physics improves.
 MEASURED = {
-    ("osl", "ROUGH_COATING"): (0.0167, 0.1108),
-    ("osl", "SMOOTH_COATING"): (0.0195, 0.1680),
-    ("native", "ROUGH_COATING"): (0.0187, 0.1144),
-    ("native", "SMOOTH_COATING"): (0.0233, 0.1684),
+    ("osl", "ROUGH_COATING"): (0.0119, 0.1022),
+    ("osl", "SMOOTH_COATING"): (0.0157, 0.1012),
+    ("native", "ROUGH_COATING"): (0.0129, 0.0859),
+    ("native", "SMOOTH_COATING"): (0.0180, 0.0897),
 }
 MEASURED_0_75 = {
-    ("osl", "ROUGH_COATING"): (0.0151, 0.0949),
-    ("osl", "SMOOTH_COATING"): (0.0184, 0.1680),
-    ("native", "ROUGH_COATING"): (0.0159, 0.0743),
-    ("native", "SMOOTH_COATING"): (0.0216, 0.1684),
+    ("osl", "ROUGH_COATING"): (0.0097, 0.0883),
+    ("osl", "SMOOTH_COATING"): (0.0141, 0.1012),
+    ("native", "ROUGH_COATING"): (0.0096, 0.0399),
+    ("native", "SMOOTH_COATING"): (0.0159, 0.0897),
 }
 # Coats of roughness 0 (both modes are the same there): within the issue's targets on this subset (not on
 # the full grid: max 0.084, rough copper and gold under smooth coats at 65-85 deg).
-MEASURED_SMOOTH_COATS = {"osl": (0.0015, 0.0088), "native": (0.0020, 0.0097)}
+MEASURED_SMOOTH_COATS = {"osl": (0.0007, 0.0071), "native": (0.0011, 0.0043)}
 # A bare base with an exact answer against the table, measured at 16 spp: 5e-4 (Lambert, at 0 deg: noise), 3e-4
 # (smooth gold, 85 deg), 6e-4 (smooth glass, 85 deg: the quadratic's residue where Fresnel bends fastest).
 BARE_EXACT = 2e-3

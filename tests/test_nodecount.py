@@ -10,9 +10,11 @@ from lama_layers.core.physics import formulas as F
 from lama_layers.core.physics.ops import FLOAT
 
 # Measured on the benchmark's layer (NC.native_rough_coating): base_weight 163 nodes before the coating weight's
-# rewrite, 107 after; the whole native Rough Coating 228 -> 160 (with the cheaper Fresnel and lobe energy).
-BASE_WEIGHT_NODES = 107
-NATIVE_ROUGH_COATING_NODES = 160
+# rewrite, 107 after; the whole native Rough Coating 228 -> 160 (with the cheaper Fresnel and lobe energy); a rough
+# coat's light followed (its path, total reflection and trapped light's escape) 107 -> 125 and 160 -> 178, +2.5 %
+# per sample native (docs/benchmark.md).
+BASE_WEIGHT_NODES = 125
+NATIVE_ROUGH_COATING_NODES = 178
 
 
 @pytest.mark.unit

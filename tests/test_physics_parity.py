@@ -100,6 +100,8 @@ DOMAINS = {
     "inside": lambda n: _with((0.0, 1.0, 1.0 / 9.0), n, 0.0, 1.0),
     "direct": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     "through": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
+    "tir": lambda n: _with((0.0,), n, 0.0, 0.3),
+    "top_alpha": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     # (e_out + r_in <= 1: what leaves plus what returns)
     "e_out": lambda n: _colors(n, 0.0, 0.5),
     "r_in": lambda n: _colors(n, 0.0, 0.5),

@@ -93,6 +93,22 @@ float lama_refracted_cos(float cos_o, float eta)
     return sqrt(max(((c * c) * inv2) + (1.0 - inv2), 1e-08));
 }
 
+// The cosine of the path the light a rough top of relative IOR eta >= 1 refracts from a view at cos_o takes
+// through the coat, for its absorption. The visible facets lean toward the view, so the light they refract runs
+// further from the normal than the smooth refraction mu_t (refracted_cos), the more the rougher and the more
+// grazing the view, and the share they mask meets them again and is scattered about: the path grows by
+// c1 alpha sin^2 theta_o / (cos theta_o + c2 alpha) (ROUGH_PATH_FIT), which saturates toward grazing. A 0.45-rough
+// IOR 1.3 top seen at 85 degrees: a path 1.4 times the smooth one. Exactly refracted_cos when smooth; cos_o
+// where the top is no interface (eta = 1). (A form that follows the facets' mean tilt, the refraction through it
+// and the share they mask fits the sampling within 0.009 but costs 40 nodes where this takes 9, and the walk
+// through the layer is no closer to it: docs/NOTES.md.)
+float lama_rough_refracted_cos(float cos_o, float eta, float roughness)
+{
+    float c = clamp(cos_o, 0.0001, 1.0);
+    float a = clamp(roughness, 0.0, 1.0) * clamp(roughness, 0.0, 1.0);
+    return (eta > 1.0001) ? 1.0 / ((1.0 / lama_refracted_cos(c, eta)) + (((0.5694 * a) * (1.0 - (c * c))) / ((0.4201 * a) + c))) : c;
+}
+
 // absorption_color^(length / radius): the colour is reached after absorption_radius of travel
 // (Lama Dielectric). No path means no absorption whatever the colour (avoids pow(0, 0), 0 * inf).
 color lama_transmittance(color absorption_color, float length_over_radius)
@@ -250,34 +266,39 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 
 // The light a glossy base (this albedo E and roughness) sends out through a coat of relative IOR eta, per unit
 // it reflects first, and the share of it that leaves only after further bounces on the base.
-// Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape).
-// The share 1 - P beyond the cone is totally reflected and goes on bouncing on the base, each bounce turning it
-// by the base's slopes, until it scatters into the cone: escape K = kappa e_out per bounce,
+// Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape); of the
+// rest of it, D = tir is what a rough coat's facets totally reflect where a smooth one would let it out: sent
+// far from the normal, it joins the light beyond the cone.
+// The share 1 - P + D beyond the cone is totally reflected and goes on bouncing on the base, each bounce turning
+// it by the base's slopes, until it scatters into the cone, or a rough coat's facets let it out: escape
+// K = e_out (kappa + (1 - kappa) alpha_top) per bounce (alpha_top = top_alpha, the coat's GGX alpha),
 // kappa = kappa_max z / (z + c_k), z = (alpha / tan(theta_c / 2))^n (ESCAPE_TRAP = (kappa_max, c_k, n)): a smooth
 // base's trapped light is far beyond the edge for its slopes and stays trapped longer; and
 //     trapped = E' K / (1 - E' (r_in + e_out - K)),
-// E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under). The in-cone rest
-// P - T1 returns like the first time and bounces with E, again in the cone or beyond it:
-//     again = E y / (1 - E tau^2 (P - T1)),   y = tau^2 T1 + tau (1 - P) trapped
+// E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under); r_in + e_out: what
+// survives a round trip through the coat (1 when it is clear). The in-cone rest P - T1 - D returns like the first
+// time and bounces with E, again in the cone or beyond it:
+//     again = E y / (1 - E tau^2 (P - T1 - D)),   y = tau^2 T1 + tau (1 - P + D) trapped
 // (tau: the absorption along the refracted view ray, once each way; e_out, r_in: diffuse_exchange's). What leaves
-// at the first try is first = tau^2 T1, after further bounces later = tau^2 (P - T1) again + tau (1 - P) trapped;
-// together
-//     light = first + later = y / (1 - E tau^2 (P - T1)),
-// of which later / light = (tau (1 - P) trapped + E tau^2 (P - T1) first) / y leaves later: the series in two
-// divisions, where adding its parts takes twice the nodes.
-void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, color e_out, color r_in, float roughness, float eta, output color light_out, output color later_out)
+// at the first try is first = tau^2 T1, after further bounces later = tau^2 (P - T1 - D) again
+// + tau (1 - P + D) trapped; together
+//     light = first + later = y / (1 - E tau^2 (P - T1 - D)),
+// of which later / light = (tau (1 - P + D) trapped + E tau^2 (P - T1 - D) first) / y leaves later: the series in
+// two divisions, where adding its parts takes twice the nodes. With a smooth coat D = 0 and alpha_top = 0.
+void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, float tir, color e_out, color r_in, float roughness, float eta, float top_alpha, output color light_out, output color later_out)
 {
     color E = clamp(albedo, 0.0, 1.0);
     float a = lama_alpha(clamp(roughness, 0.0, 1.0));
     float z = pow((a * max(eta, 1.0)) * (1.0 + lama_critical_cos(max(eta, 1.0))), 0.7622);
-    color K = e_out * ((0.9322 * z) / (z + 0.5156));
+    float kappa = (0.9322 * z) / (z + 0.5156);
+    color K = e_out * (((1.0 - kappa) * top_alpha) + kappa);
     color Et = clamp(trapped_albedo, 0.0, 1.0);
     color trapped = (Et * K) / max(1.0 - (Et * ((r_in + e_out) - K)), 1e-06);
     color tau2 = tau * tau;
     color first = tau2 * direct;
-    color beyond = (tau * (1.0 - inside)) * trapped;
+    color beyond = (tau * ((1.0 - inside) + tir)) * trapped;
     color y = first + beyond;
-    color returned = (E * tau2) * (inside - direct);
+    color returned = (E * tau2) * ((inside - direct) - tir);
     light_out = y / max(1.0 - returned, 1e-06);
     later_out = (beyond + (returned * first)) / max(y, 1e-06);
 }
@@ -288,7 +309,9 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 // further bounces on the base.
 //   glossy base: glossy_bounces' two parts, what leaves through the escape cone at once and what
 //                leaves after further bounces (cone_escape: the share P of the lobe inside the cone and
-//                what of it leaves at once; a rough coat lets out less, rough_escape). A mirror under a
+//                what of it leaves at once; a rough coat lets out less, rough_escape, and what its facets
+//                totally reflect, tir, joins the trapped light, which a rough coat lets out faster and whose
+//                round trips are absorbed as beyond the cone's, mu < mu_c). A mirror under a
 //                smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F). share = later / (first + later):
 //                returned by the coat's Fresnel inside the cone or trapped by total internal reflection
 //                beyond it, that light has met the base's slopes more than once and leaves in a wider lobe
@@ -299,7 +322,9 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 //   diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
 //                inside: tau e_out / (1 - E' r_in), E' = trapped_albedo (most of r_in is total
 //                internal reflection, which meets the base beyond the escape cone).
-// tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
+// tau: the absorption along the refracted view ray (rough_refracted_cos: through a rough coat it runs further
+// from the normal; the smooth refraction's path left the walk's absorbing 0.45-rough coats over metals up to 0.08
+// too bright at grazing, docs/NOTES.md). A base of roughness 0.9-1 blends into the
 // diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
 // the native implementation, one node where the formula takes twenty). cos_mirror, fresnel_mirror: the view a flat
 // base would be seen at to reflect where this one does, and F there (mirror_view; cos_o and fresnel_o for a flat
@@ -310,7 +335,7 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     float r_b = clamp(base_roughness, 0.0, 1.0);
     float x = max(thickness, 0.0) / max(absorption_radius, 1e-06);
     color E = clamp(base_albedo, 0.0, 1.0);
-    color tau = (x > 0.0) ? pow(clamp(absorption_color, 0.0, 1.0), x / lama_refracted_cos(cos_o, e)) : color(1.0);
+    color tau = (x > 0.0) ? pow(clamp(absorption_color, 0.0, 1.0), x / lama_rough_refracted_cos(cos_o, e, top_roughness)) : color(1.0);
     color e_out_21;
     color r_in_22;
     lama_diffuse_exchange(e, absorption_color, x, e_out_21, r_in_22);
@@ -322,26 +347,36 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     float cos_p_27;
     float sin_p_28;
     lama_view_in_coat(cos_mirror, e, c2_23, st_24, sin_m_25, cos_m_26, cos_p_27, sin_p_28);
-    float e_2 = max(e, 1.0001);
-    float e2m1 = (e_2 - 1.0) * (e_2 + 1.0);
-    float r = clamp(top_roughness, 0.0, 1.0);
-    float a = r * r;
-    float a2 = max(a * a, 1e-12);
-    float smooth = 1.0 - clamp(F, 0.0, 1.0);
-    float a_2 = lama_alpha(r_b);
-    float sa2 = (0.99221521 * a_2) * a_2;
+    float a = lama_alpha(r_b);
+    float sa2 = (0.99221521 * a) * a;
     float w_m = 1.0 + cos_m_26;
     float t_perp = 1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))));
     float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_27) / ((1.0 - cos_p_27) + (sa2 * (1.0 + cos_p_27)))));
+    float e_2 = max(e, 1.0001);
+    float e2m1 = (e_2 - 1.0) * (e_2 + 1.0);
+    float r = clamp(top_roughness, 0.0, 1.0);
+    float a_2 = r * r;
+    float a2 = max(a_2 * a_2, 1e-12);
+    float smooth = 1.0 - clamp(F, 0.0, 1.0);
+    float through = ((e > 1.0001) * (a_2 > 0.0)) ? (((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((a2 * cos_m_26) * cos_m_26))) + (sin_p_28 / sqrt((sin_p_28 * sin_p_28) + ((a2 * max(cos_p_27, 0.0)) * max(cos_p_27, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_23) / (((1.0 - a2) * c2_23) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(e_2)) * a_2) / (a_2 + 0.013)) : smooth;
+    float f_avg = lama_fresnel_average(e);
+    float T1 = ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - f_avg, through, (e > 1.0001) ? pow(q, 2.1373) : 1.0);
+    float tir = (((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * ((e > 1.0001) ? pow(q, 2.1373) : 1.0)) * max((1.0 - F) - through, 0.0);
+    float a_top = clamp(top_roughness, 0.0, 1.0) * clamp(top_roughness, 0.0, 1.0);
     color Et = clamp(trapped_albedo, 0.0, 1.0);
+    float mu_cw = lama_critical_cos(e);
+    float mw0 = mu_cw * 0.21132486540518708;
+    color survive = (mw0 * lama_transmittance(absorption_color, x / max(mw0, 0.0001))) * lama_transmittance(absorption_color, x / max(mw0, 0.0001));
+    float mw1 = mu_cw * 0.7886751345948129;
+    color survive_2 = survive + ((mw1 * lama_transmittance(absorption_color, x / max(mw1, 0.0001))) * lama_transmittance(absorption_color, x / max(mw1, 0.0001)));
     color light_29;
     color later_30;
-    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - lama_fresnel_average(e), ((e > 1.0001) * (a > 0.0)) ? (((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((a2 * cos_m_26) * cos_m_26))) + (sin_p_28 / sqrt((sin_p_28 * sin_p_28) + ((a2 * max(cos_p_27, 0.0)) * max(cos_p_27, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_23) / (((1.0 - a2) * c2_23) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(e_2)) * a) / (a + 0.013)) : smooth, (e > 1.0001) ? pow(q, 2.1373) : 1.0), e_out_21, r_in_22, r_b, e, light_29, later_30);
+    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, r_b, e, a_top, light_29, later_30);
     color w_diffuse = (tau * e_out_21) / max(1.0 - (Et * r_in_22), 1e-06);
-    float e_clear = (1.0 - lama_fresnel_average(e)) / (e * e);
+    float e_clear = (1.0 - f_avg) / (e * e);
     color light_31;
     color later_32;
-    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - lama_fresnel_average(e), ((e > 1.0001) * (a > 0.0)) ? (((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((a2 * cos_m_26) * cos_m_26))) + (sin_p_28 / sqrt((sin_p_28 * sin_p_28) + ((a2 * max(cos_p_27, 0.0)) * max(cos_p_27, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_23) / (((1.0 - a2) * c2_23) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(e_2)) * a) / (a + 0.013)) : smooth, (e > 1.0001) ? pow(q, 2.1373) : 1.0), e_clear, 1.0 - e_clear, r_b, e, light_31, later_32);
+    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top, light_31, later_32);
     weight_out = mix(light_29, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
     share_out = later_32;
 }

@@ -116,6 +116,33 @@ def refracted_cos(o, cos_o: FLOAT, eta: FLOAT) -> FLOAT:
     return o.sqrt(o.max(o.fma(c * c, inv2, 1.0 - inv2), 1e-8))
 
 
+# The path the light a rough top refracts takes through the coat (rough_refracted_cos): its cosine's inverse
+# 1 / mu_t + c1 alpha sin^2 theta_o / (cos theta_o + c2 alpha) (ROUGH_PATH_FIT = (c1, c2)), the fit
+# (lab/lama_lab/rough_path.py) to a sampling of the light the interface refracts, in its transmittance through an
+# optical depth of 0.5 (IOR 1.05-3, roughness 0.1-1, views 0-85 degrees): within 0.016 on average, 0.18 at most,
+# where the smooth refraction's path is 0.053 / 0.25 off.
+ROUGH_PATH_FIT = (0.5694, 0.4201)
+
+
+@formula
+def rough_refracted_cos(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
+    """The cosine of the path the light a rough top of relative IOR eta >= 1 refracts from a view at cos_o takes
+    through the coat, for its absorption. The visible facets lean toward the view, so the light they refract runs
+    further from the normal than the smooth refraction mu_t (refracted_cos), the more the rougher and the more
+    grazing the view, and the share they mask meets them again and is scattered about: the path grows by
+    c1 alpha sin^2 theta_o / (cos theta_o + c2 alpha) (ROUGH_PATH_FIT), which saturates toward grazing. A 0.45-rough
+    IOR 1.3 top seen at 85 degrees: a path 1.4 times the smooth one. Exactly refracted_cos when smooth; cos_o
+    where the top is no interface (eta = 1). (A form that follows the facets' mean tilt, the refraction through it
+    and the share they mask fits the sampling within 0.009 but costs 40 nodes where this takes 9, and the walk
+    through the layer is no closer to it: docs/NOTES.md.)"""
+    c1, c2 = ROUGH_PATH_FIT
+    c = o.let("c", o.clamp(cos_o, 1e-4, 1.0))
+    a = o.let("a", o.clamp(roughness, 0.0, 1.0) * o.clamp(roughness, 0.0, 1.0))  # alpha, without alpha()'s floor
+    extra = (c1 * a) * (1.0 - c * c) / o.fma(c2, a, c)
+    rough = 1.0 / (1.0 / refracted_cos(o, c, eta) + extra)
+    return o.select(o.gt(eta, 1.0 + ETA_EPS), rough, c)  # no interface: the ray runs straight
+
+
 @formula
 def transmittance(o, absorption_color: COLOR, length_over_radius: FLOAT) -> COLOR:
     """absorption_color^(length / radius): the colour is reached after absorption_radius of travel
@@ -127,6 +154,7 @@ def transmittance(o, absorption_color: COLOR, length_over_radius: FLOAT) -> COLO
 # 4-point Gauss-Legendre nodes and weights on [-1, 1].
 _GL_X = (-0.8611363115940526, -0.3399810435848563, 0.3399810435848563, 0.8611363115940526)
 _GL_W = (0.3478548451374538, 0.6521451548625461, 0.6521451548625461, 0.3478548451374538)
+_GL2_X = (-0.2886751345948129, 0.2886751345948129)  # 2-point Gauss-Legendre nodes on [-1/2, 1/2] (weights 1/2)
 
 
 @formula
@@ -309,25 +337,29 @@ def _cone_escape(o, view, eta, roughness, through):
 
 
 @formula(outputs=("light", "later"))
-def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, e_out: COLOR,
-                   r_in: COLOR, roughness: FLOAT, eta: FLOAT) -> (COLOR, COLOR):
+def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, tir: FLOAT,
+                   e_out: COLOR, r_in: COLOR, roughness: FLOAT, eta: FLOAT, top_alpha: FLOAT) -> (COLOR, COLOR):
     """The light a glossy base (this albedo E and roughness) sends out through a coat of relative IOR eta, per unit
     it reflects first, and the share of it that leaves only after further bounces on the base.
-    Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape).
-    The share 1 - P beyond the cone is totally reflected and goes on bouncing on the base, each bounce turning it
-    by the base's slopes, until it scatters into the cone: escape K = kappa e_out per bounce,
+    Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape); of the
+    rest of it, D = tir is what a rough coat's facets totally reflect where a smooth one would let it out: sent
+    far from the normal, it joins the light beyond the cone.
+    The share 1 - P + D beyond the cone is totally reflected and goes on bouncing on the base, each bounce turning
+    it by the base's slopes, until it scatters into the cone, or a rough coat's facets let it out: escape
+    K = e_out (kappa + (1 - kappa) alpha_top) per bounce (alpha_top = top_alpha, the coat's GGX alpha),
     kappa = kappa_max z / (z + c_k), z = (alpha / tan(theta_c / 2))^n (ESCAPE_TRAP = (kappa_max, c_k, n)): a smooth
     base's trapped light is far beyond the edge for its slopes and stays trapped longer; and
         trapped = E' K / (1 - E' (r_in + e_out - K)),
-    E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under). The in-cone rest
-    P - T1 returns like the first time and bounces with E, again in the cone or beyond it:
-        again = E y / (1 - E tau^2 (P - T1)),   y = tau^2 T1 + tau (1 - P) trapped
+    E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under); r_in + e_out: what
+    survives a round trip through the coat (1 when it is clear). The in-cone rest P - T1 - D returns like the first
+    time and bounces with E, again in the cone or beyond it:
+        again = E y / (1 - E tau^2 (P - T1 - D)),   y = tau^2 T1 + tau (1 - P + D) trapped
     (tau: the absorption along the refracted view ray, once each way; e_out, r_in: diffuse_exchange's). What leaves
-    at the first try is first = tau^2 T1, after further bounces later = tau^2 (P - T1) again + tau (1 - P) trapped;
-    together
-        light = first + later = y / (1 - E tau^2 (P - T1)),
-    of which later / light = (tau (1 - P) trapped + E tau^2 (P - T1) first) / y leaves later: the series in two
-    divisions, where adding its parts takes twice the nodes."""
+    at the first try is first = tau^2 T1, after further bounces later = tau^2 (P - T1 - D) again
+    + tau (1 - P + D) trapped; together
+        light = first + later = y / (1 - E tau^2 (P - T1 - D)),
+    of which later / light = (tau (1 - P + D) trapped + E tau^2 (P - T1 - D) first) / y leaves later: the series in
+    two divisions, where adding its parts takes twice the nodes. With a smooth coat D = 0 and alpha_top = 0."""
     E = o.let("E", o.clamp(albedo, 0.0, 1.0))
     P = o.let("P", inside)
     T1 = o.let("T1", direct)
@@ -336,14 +368,16 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     a = o.let("a", alpha(o, o.clamp(roughness, 0.0, 1.0)))
     # (alpha / tan(theta_c / 2))^n, tan(theta_c / 2) = 1 / (eta (1 + mu_c)) (_in_cone's t_perp)
     z = o.let("z", o.pow(a * e * (1.0 + critical_cos(o, e)), n_k))
-    K = o.let("K", e_out * (kappa_max * z / (z + c_k)))
+    kappa = o.let("kappa", kappa_max * z / (z + c_k))
+    K = o.let("K", e_out * o.fma(1.0 - kappa, top_alpha, kappa))  # top_alpha in [0, 1] (coating_weight)
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
     trapped = o.let("trapped", Et * K / o.max(1.0 - Et * (r_in + e_out - K), 1e-6))
     tau2 = o.let("tau2", tau * tau)
     first = o.let("first", tau2 * T1)
-    beyond = o.let("beyond", tau * (1.0 - P) * trapped)
+    D = o.let("D", tir)  # at most P - T1 (coating_weight)
+    beyond = o.let("beyond", tau * (1.0 - P + D) * trapped)
     y = o.let("y", first + beyond)
-    returned = o.let("returned", E * tau2 * (P - T1))  # what the base sends back into the cone, per bounce
+    returned = o.let("returned", E * tau2 * (P - T1 - D))  # what the base sends back into the cone, per bounce
     return y / o.max(1.0 - returned, 1e-6), (beyond + returned * first) / o.max(y, 1e-6)
 
 
@@ -357,7 +391,9 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     further bounces on the base.
       glossy base: glossy_bounces' two parts, what leaves through the escape cone at once and what
                    leaves after further bounces (cone_escape: the share P of the lobe inside the cone and
-                   what of it leaves at once; a rough coat lets out less, rough_escape). A mirror under a
+                   what of it leaves at once; a rough coat lets out less, rough_escape, and what its facets
+                   totally reflect, tir, joins the trapped light, which a rough coat lets out faster and whose
+                   round trips are absorbed as beyond the cone's, mu < mu_c). A mirror under a
                    smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F). share = later / (first + later):
                    returned by the coat's Fresnel inside the cone or trapped by total internal reflection
                    beyond it, that light has met the base's slopes more than once and leaves in a wider lobe
@@ -368,7 +404,9 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
       diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
                    inside: tau e_out / (1 - E' r_in), E' = trapped_albedo (most of r_in is total
                    internal reflection, which meets the base beyond the escape cone).
-    tau: the absorption along the refracted view ray. A base of roughness 0.9-1 blends into the
+    tau: the absorption along the refracted view ray (rough_refracted_cos: through a rough coat it runs further
+    from the normal; the smooth refraction's path left the walk's absorbing 0.45-rough coats over metals up to 0.08
+    too bright at grazing, docs/NOTES.md). A base of roughness 0.9-1 blends into the
     diffuse exchange. fresnel_o = F(cos_o, max(eta, 1)): the caller has it (Blender's Fresnel node in
     the native implementation, one node where the formula takes twenty). cos_mirror, fresnel_mirror: the view a flat
     base would be seen at to reflect where this one does, and F there (mirror_view; cos_o and fresnel_o for a flat
@@ -378,22 +416,37 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     x = o.let("x", o.max(thickness, 0.0) / o.max(absorption_radius, 1e-6))
     E = o.let("E", o.clamp(base_albedo, 0.0, 1.0))
     # the refracted path is never shorter than the thickness: no path, no absorption, decided on x alone
-    path = o.pow(o.clamp(absorption_color, 0.0, 1.0), x / refracted_cos(o, cos_o, e))
+    path = o.pow(o.clamp(absorption_color, 0.0, 1.0), x / rough_refracted_cos(o, cos_o, e, top_roughness))
     tau = o.let("tau", o.select(o.gt(x, 0.0), path, o.color(1.0)))
     e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
     # glossy base: its lobe around the mirror of the refracted view about its own normal (mirror_view), the coat's
     # escape cone around the coat's
     F = o.let("F", o.clamp(fresnel_mirror, 0.0, 1.0))
     view = view_in_coat(o, cos_mirror, e)  # for both escapes: the lobe's from the cone, the coat's own
-    P, T1 = _cone_escape(o, view, e, r_b, _rough_escape(o, view, F, e, top_roughness))
+    P, near = _in_cone(o, view, r_b, e)
+    through = o.let("through", _rough_escape(o, view, F, e, top_roughness))
+    f_avg = o.let("f_avg", fresnel_average(o, e))
+    T1 = o.let("T1", P * o.mix(1.0 - f_avg, through, near))
+    # what a rough coat's facets totally reflect of what a smooth one would let out: beyond the cone, trapped
+    tir = o.let("tir", P * near * o.max(1.0 - F - through, 0.0))
+    a_top = o.let("a_top", o.clamp(top_roughness, 0.0, 1.0) * o.clamp(top_roughness, 0.0, 1.0))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
-    w_lobe, _later = glossy_bounces(o, E, Et, tau, P, T1, e_out, r_in, r_b, e)
+    # the trapped light runs beyond the cone (mu < mu_c): its round trip's absorption averaged there, cosine-weighted
+    # (2-point Gauss-Legendre; r_in, the hemisphere's, kept the most oblique light's absorption from it)
+    mu_c = o.let("mu_cw", critical_cos(o, e))
+    survive = 0.0
+    for i in range(2):
+        m = o.let(f"mw{i}", mu_c * (0.5 + _GL2_X[i]))
+        t = transmittance(o, absorption_color, x / o.max(m, 1e-4))
+        survive = o.let("survive", survive + m * t * t)
+    survive = o.select(o.gt(x, 0.0), survive / o.max(mu_c, 1e-6), o.color(1.0))
+    w_lobe, _later = glossy_bounces(o, E, Et, tau, P, T1, tir, e_out, survive - e_out, r_b, e, a_top)
     # diffuse base
     w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - Et * r_in, 1e-6))
     # the share as if the coat were clear (docstring): then e_out is the hemispherical transmittance from
     # inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out
-    e_clear = o.let("e_clear", (1.0 - fresnel_average(o, e)) / (e * e))
-    _light, share = glossy_bounces(o, E, Et, 1.0, P, T1, e_clear, 1.0 - e_clear, r_b, e)
+    e_clear = o.let("e_clear", (1.0 - f_avg) / (e * e))
+    _light, share = glossy_bounces(o, E, Et, 1.0, P, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top)
     return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0)), share
 
 

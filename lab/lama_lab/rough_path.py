@@ -1,0 +1,102 @@
+"""The path the light a rough top refracts takes through the coat: what its absorption sees.
+
+A smooth top refracts a view at theta_o to theta_t = asin(sin theta_o / eta); the absorption along it is
+c^(x / cos theta_t). A rough top refracts through its visible facets, which lean toward the view, so the light
+runs further from the normal than theta_t, and the share the facets mask meets them again and is scattered about
+(``formulas.rough_refracted_cos``): a 0.45-rough IOR 1.3 top seen at 85 degrees sends it along a path 1.4 times
+the smooth one. Taking the smooth path left the random walk's absorbing 0.45-rough coats over metals up to 0.08
+too bright toward grazing (docs/NOTES.md).
+
+``table`` samples the light the interface refracts (visible normals on strata, each weighted by its Fresnel
+transmission; of each ray the share G1 the microsurface does not mask runs straight, the rest takes the
+hemisphere's mean path) and takes the cosine whose path gives its mean transmittance through an absorption of
+optical depth ``DEPTH`` at normal incidence; ``fit`` fits ``formulas.ROUGH_PATH_FIT`` to it, in the transmittance;
+``errors`` measures it; ``tests/test_rough_path.py`` checks the shipped fit is current. Against the walk itself
+(a diffuse base under absorbing rough coats, the path its absorption implies) the sampling holds within about 15 %
+up to 75 degrees; at 85 degrees under 0.6-0.8-rough coats of IOR 1.1-1.5 the walk's path is up to 30 % shorter,
+which the shipped form's saturation follows more closely than a form fitted to the sampling within 0.009.
+
+    PYTHONPATH=addon:lab python -m lama_lab.rough_path    (the fit's errors, and a refit)
+"""
+
+import numpy as np
+
+from lama_layers.core.physics import formulas as F
+from lama_layers.core.physics.ops import evaluate
+
+from .escape import _fresnel, _strata, least_squares, sample_visible_normal, smith_g1
+from .stochastic import _refract
+
+ETAS = (1.05, 1.1, 1.2, 1.3, 1.5, 1.8, 2.2, 2.5, 3.0)
+ROUGHNESS = (0.1, 0.2, 0.3, 0.45, 0.6, 0.7, 0.85, 1.0)
+VIEWS_DEG = (0.0, 20.0, 35.0, 50.0, 60.0, 70.0, 75.0, 80.0, 85.0)
+DEPTH = 0.5  # the optical depth (-ln c) x at normal incidence the effective path is taken at, and fitted in
+
+
+def refracted(cos_o, roughness, eta, strata=160):
+    """The cosines (downward, > 0) of the light a rough interface (GGX alpha = roughness^2, relative IOR eta)
+    refracts from a view at cos_o, and their weights (the Fresnel transmission; 0 for a facet that sends it
+    upward)."""
+    u1, u2 = _strata(strata)
+    s = np.sqrt(max(1.0 - cos_o * cos_o, 0.0))
+    wo = np.broadcast_to(np.array([s, 0.0, cos_o]), (u1.size, 3))
+    m = sample_visible_normal(wo, roughness * roughness, u1, u2)
+    c = np.sum(wo * m, -1)
+    w = 1.0 - _fresnel(c, eta)
+    wt = _refract(wo, m, np.full(u1.size, float(eta)))
+    mu = -wt[..., 2]
+    g = smith_g1(-wt, roughness * roughness)
+    return np.maximum(mu, 1e-4), np.where(mu > 1e-4, w, 0.0), g
+
+
+def path_cos(cos_o, roughness, eta, depth=DEPTH):
+    """The cosine whose path c^(x / mu) gives the refracted light's mean transmittance at optical depth x = depth:
+    of each refracted ray the share G1 the microsurface does not mask runs straight (its path x / mu), the rest
+    meets the facets again and is scattered about (the cosine-weighted hemisphere's mean path, 2 x)."""
+    mu, w, g = refracted(cos_o, roughness, eta)
+    t = np.sum(w * (g * np.exp(-depth / mu) + (1.0 - g) * np.exp(-2.0 * depth))) / np.sum(w)
+    return float(-depth / np.log(t))
+
+
+def table():
+    """path_cos over ETAS x ROUGHNESS x VIEWS_DEG. Deterministic (strata), a few seconds."""
+    cos_o = np.cos(np.radians(VIEWS_DEG))
+    return np.array([[[path_cos(c, r, eta) for c in cos_o] for r in ROUGHNESS] for eta in ETAS])
+
+
+def fitted(theta=None):
+    """formulas.rough_refracted_cos on the grid with ROUGH_PATH_FIT = theta (the shipped one by default)."""
+    e, r, d = np.meshgrid(ETAS, ROUGHNESS, VIEWS_DEG, indexing="ij")
+    fit = F.ROUGH_PATH_FIT if theta is None else tuple(theta)
+    saved, F.ROUGH_PATH_FIT = F.ROUGH_PATH_FIT, fit
+    try:
+        return evaluate(F.rough_refracted_cos, cos_o=np.cos(np.radians(d)), eta=e, roughness=r)
+    finally:
+        F.ROUGH_PATH_FIT = saved
+
+
+def smooth():
+    """The smooth refraction's cosine on the grid (formulas.refracted_cos): what the layer took before."""
+    e, _r, d = np.meshgrid(ETAS, ROUGHNESS, VIEWS_DEG, indexing="ij")
+    return evaluate(F.refracted_cos, cos_o=np.cos(np.radians(d)), eta=e)
+
+
+def errors(t, mu):
+    """The transmittance at DEPTH through cosines mu minus the table's (t): the quantity the absorption uses."""
+    return np.exp(-DEPTH / mu) - np.exp(-DEPTH / t)
+
+
+def fit(t, start=None, iterations=200):
+    """Least squares (Levenberg-Marquardt) of ROUGH_PATH_FIT to the table, in the transmittance."""
+    return least_squares(lambda x: errors(t, fitted(x)).ravel(), start if start is not None else F.ROUGH_PATH_FIT,
+                         iterations)
+
+
+if __name__ == "__main__":
+    t = table()
+    for label, mu in (("smooth refraction", smooth()), ("shipped ROUGH_PATH_FIT", fitted())):
+        e = np.abs(errors(t, mu))
+        print(f"{label}: transmittance error mean {e.mean():.4f} rms {np.sqrt(np.mean(e**2)):.4f} max {e.max():.4f}")
+    th = fit(t)
+    e = np.abs(errors(t, fitted(th)))
+    print("refit", tuple(round(float(x), 4) for x in th), f"mean {e.mean():.4f} max {e.max():.4f}")
