@@ -12,14 +12,15 @@ cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Ble
 |error| over slabs x 6 views x RGB):
 
     backend mode            all              views 0-75       coats of roughness 0
-    osl     ROUGH_COATING   0.0119 / 0.1022  0.0097 / 0.0883  0.0007 / 0.0071
+    osl     ROUGH_COATING   0.0110 / 0.0945  0.0086 / 0.0527  0.0007 / 0.0071
     osl     SMOOTH_COATING  0.0157 / 0.1012  0.0141 / 0.1012  0.0007 / 0.0071
     native  ROUGH_COATING   0.0129 / 0.0859  0.0096 / 0.0399  0.0011 / 0.0043
     native  SMOOTH_COATING  0.0180 / 0.0897  0.0159 / 0.0897  0.0011 / 0.0043
 
-(with the rough coat's absorption path, its totally reflected light and the trapped light's escape through it:
-docs/NOTES.md. Before them, at 1fe3d87: OSL Rough 0.0167 / 0.1108, Smooth 0.0195 / 0.1680, native Rough
-0.0187 / 0.1144, Smooth 0.0233 / 0.1684.
+(with a glass base's total reflection of what a rough coat refracts beyond its critical angle, tir_share; before it,
+at fa29e48, OSL Rough 0.0119 / 0.1022. With the rough coat's absorption path, its totally reflected light and the
+trapped light's escape through it: docs/NOTES.md. Before them, at 1fe3d87: OSL Rough 0.0167 / 0.1108, Smooth
+0.0195 / 0.1680, native Rough 0.0187 / 0.1144, Smooth 0.0233 / 0.1684.
 At 5e02dd1, the escape model rebuilt: docs/NOTES.md. Before it, at 4d84ca7: OSL Rough 0.0194 / 0.1290 (0.0170 /
 0.1109 at 0-75), Smooth 0.0222 / 0.1677, native Rough 0.0209 / 0.1357 (0.0181 / 0.0931), Smooth 0.0258 / 0.1680.
 At 4d84ca7, the lobe energy: a metal's lobes drawn wider than the metal no longer darken as a rougher one.
@@ -39,12 +40,13 @@ Rough 0.0140 / 0.1614, Smooth 0.0200 / 0.2130, native Rough 0.0183 / 0.1689, Smo
 the lobe energy: OSL Rough 0.0134 / 0.1616, Smooth 0.0204 / 0.2130, native Rough 0.0152 / 0.1699, Smooth
 0.0260 / 0.2215; with the escape model rebuilt: OSL Rough 0.0129 / 0.1666, Smooth 0.0195 / 0.2126, native Rough
 0.0143 / 0.1714, Smooth 0.0245 / 0.2215; with the rough coat's path, total reflection and escape: OSL Rough
-0.0095 / 0.1208, Smooth 0.0129 / 0.1533, native Rough 0.0120 / 0.0963, Smooth 0.0162 / 0.1675 (docs/albedo_check.md).
-What is left: glass under 0.6-rough dense coats (its total internal reflection), metals under 0.3-rough coats at
-65-85 deg and under 0.6-rough dense coats near the normal, and Smooth Coating under rough coats (it does not roughen
-the base, by definition). Bare bases with an exact answer (Lambert, smooth gold, smooth glass) agree with the
-reference to 1e-3 at every view, 85 included: the probe and its reading are exact; the errors are the layering's
-(and, for rough bases, up to 0.03 at 85 deg, Cycles' own multiple-scattering GGX closures).
+0.0095 / 0.1208, Smooth 0.0129 / 0.1533, native Rough 0.0120 / 0.0963, Smooth 0.0162 / 0.1675; with a glass base's
+total reflection under a rough denser coat: OSL Rough 0.0082 / 0.1002 (docs/albedo_check.md).
+What is left: glass under 0.6-rough dense coats at 75-85 deg (the light it reflects whole leaves too fast), metals
+under 0.3-rough coats at 65-85 deg and under 0.6-rough dense coats near the normal, and Smooth Coating under rough
+coats (it does not roughen the base, by definition). Bare bases with an exact answer (Lambert, smooth gold, smooth
+glass) agree with the reference to 1e-3 at every view, 85 included: the probe and its reading are exact; the errors
+are the layering's (and, for rough bases, up to 0.03 at 85 deg, Cycles' own multiple-scattering GGX closures).
 """
 
 import numpy as np
@@ -79,13 +81,13 @@ SUBSET = (
 # whichever is larger (renders are deterministic for a seed; the margin is for other Blender builds).
 # Lower the numbers when the physics improves.
 MEASURED = {
-    ("osl", "ROUGH_COATING"): (0.0119, 0.1022),
+    ("osl", "ROUGH_COATING"): (0.0110, 0.0945),
     ("osl", "SMOOTH_COATING"): (0.0157, 0.1012),
     ("native", "ROUGH_COATING"): (0.0129, 0.0859),
     ("native", "SMOOTH_COATING"): (0.0180, 0.0897),
 }
 MEASURED_0_75 = {
-    ("osl", "ROUGH_COATING"): (0.0097, 0.0883),
+    ("osl", "ROUGH_COATING"): (0.0086, 0.0527),
     ("osl", "SMOOTH_COATING"): (0.0141, 0.1012),
     ("native", "ROUGH_COATING"): (0.0096, 0.0399),
     ("native", "SMOOTH_COATING"): (0.0159, 0.0897),

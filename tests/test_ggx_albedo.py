@@ -104,16 +104,20 @@ def test_05_drawn_fresnel_limits():
     assert np.all(wide[-1] > narrow[-1]) and np.all(narrow[-1] > 1.0), (narrow[-1], wide[-1])
     # a dielectric base (seen_fresnel_dielectric, one ratio with the refracted angle's Fresnel): 1 without a coat
     # or an interface; for a smooth lobe the ratio to the refracted angle's Fresnel alone; a wide one brighter at
-    # grazing
+    # grazing; the share tir a rough coat sends beyond the base's critical angle reflected whole (tir = 1: 1 / F_lobe)
     for eta in (1.0, 1.47):
         np.testing.assert_array_equal(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=1.0, eta=eta,
-                                               alpha=0.5), 1.0)
-    np.testing.assert_array_equal(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.0, alpha=0.5),
-                                  1.0)
+                                               alpha=0.5, tir=0.3), 1.0)
+    np.testing.assert_array_equal(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.0, alpha=0.5,
+                                           tir=0.3), 1.0)
     t = evaluate(F.fresnel_dielectric, cos_i=evaluate(F.refracted_cos, cos_o=c, eta=2.2), eta=1.47)
-    np.testing.assert_allclose(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=1e-5),
-                               t / evaluate(F.fresnel_dielectric, cos_i=c, eta=1.47), rtol=3e-3)
-    narrow, wide = (evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=a) for a in (0.2, 0.5))
+    lobe = evaluate(F.fresnel_dielectric, cos_i=c, eta=1.47)
+    np.testing.assert_allclose(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=1e-5,
+                                        tir=0.0), t / lobe, rtol=3e-3)
+    np.testing.assert_allclose(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=1e-5,
+                                        tir=1.0), 1.0 / lobe, rtol=3e-3)
+    narrow, wide = (evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=a, tir=0.0)
+                    for a in (0.2, 0.5))
     assert wide[-1] > narrow[-1], (narrow, wide)
 
 

@@ -10,6 +10,8 @@
 * a Lama Layer hands its base the situation and weight numpy says, in every mode and nested.
 """
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -101,6 +103,7 @@ DOMAINS = {
     "direct": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     "through": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     "tir": lambda n: _with((0.0,), n, 0.0, 0.3),
+    "ior_ratio": lambda n: _with((0.5, 1.0, 1.4), n, 0.3, 1.5),  # a base's IOR over its coat's
     "top_alpha": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     # (e_out + r_in <= 1: what leaves plus what returns)
     "e_out": lambda n: _colors(n, 0.0, 0.5),
@@ -138,6 +141,10 @@ DOMAINS = {
 
 
 def grid(f):
+    """Each formula's samples from its own seed (its name's CRC), so that adding a formula or an input elsewhere does
+    not move them."""
+    global rng
+    rng = np.random.default_rng(zlib.crc32(f.name.encode()))
     out = {}
     for name, kind in f.inputs:
         # a colour input sharing its name with a float input elsewhere has its own row, NAME_color
@@ -191,9 +198,10 @@ def test_04_shaders_equal_numpy(blender, tmp_path, implementation, backend):
         inputs = grid(f)
         want = _reference(f, inputs)
         got = parity.evaluate(blender, f, inputs, implementation, backend, tmp_path)
+        limit = tol.PARITY_ILL_CONDITIONED.get(f.name, tol.PARITY)
         for name in want:
             err = _mismatch(got[name], want[name])
-            if err > tol.PARITY:
+            if err > limit:
                 rel = np.abs(got[name] - want[name]) / np.maximum(1.0, np.abs(want[name]))
                 worst = int(np.argmax(rel.reshape(N, -1).max(axis=1)))
                 where = ", ".join(f"{k}={np.round(v[worst], 7).tolist()}" for k, v in inputs.items())

@@ -15,6 +15,10 @@ LAYERED_ALBEDO_EXACT = 0.005
 # Parity of one formula across numpy (float64), node math and OSL (float32): float32 rounding of
 # values up to ~400 (an artistic IOR), relative to max(1, |value|).
 PARITY = 1e-5
+# ... except where a formula's output is ill-conditioned in float32 inputs: mirror_view's cosine near the escape
+# cone's edge moves by eta^2 cm / cos_m times its inside cosine cm (about 35 at cos_m 0.17, eta 2.5), which the
+# vectors' float32 dot products round to 1e-7: measured 1.4e-5 (Blender 5.0 and 5.2, two of the grid's points).
+PARITY_ILL_CONDITIONED = {"mirror_view": 1e-4}
 # EEVEE holds textures and the render result in half floats (11-bit mantissa): median error.
 PARITY_EEVEE = 2e-3
 # Native (Blender's own BSDF nodes) against the exact OSL implementation, furnace mean per channel: the

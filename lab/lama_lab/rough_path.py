@@ -58,6 +58,51 @@ def path_cos(cos_o, roughness, eta, depth=DEPTH):
     return float(-depth / np.log(t))
 
 
+# The share of a rough coat's refraction beyond a less dense base's critical angle (formulas.tir_share,
+# TIR_SHARE_ALPHA): coats of IOR 1.3-3 over bases of IOR 1.33-1.7 (below the coat's), roughness 0.1-0.8.
+TIR_ETAS = (1.3, 1.6, 2.0, 2.2, 2.5, 3.0)
+TIR_BASES = (1.33, 1.5, 1.7)
+TIR_ROUGHNESS = (0.1, 0.2, 0.3, 0.45, 0.6, 0.8)
+TIR_VIEWS_DEG = (0.0, 30.0, 50.0, 65.0, 75.0, 85.0)
+
+
+def tir_share(cos_o, roughness, eta, n_b, strata=100):
+    """Of the light a rough coat (relative IOR eta) refracts from a view at cos_o, the share that meets a base of IOR
+    n_b (relative to the medium above the coat, n_b < eta) beyond its critical angle: the rays the microsurface does
+    not mask by their direction, the masked share as scattered about (a cosine-distributed share mu_c^2)."""
+    mu, w, g = refracted(cos_o, roughness, eta, strata)
+    mu_c = np.sqrt(max(1.0 - (n_b / eta) ** 2, 0.0))
+    return float(np.sum(w * (g * (mu < mu_c) + (1.0 - g) * mu_c * mu_c)) / np.sum(w))
+
+
+def tir_cases():
+    """(eta, n_b, roughness, view degrees) of the TIR share's grid, bases less dense than their coat."""
+    return [(e, n, r, d) for e in TIR_ETAS for n in TIR_BASES if n < e for r in TIR_ROUGHNESS for d in TIR_VIEWS_DEG]
+
+
+def tir_table():
+    """tir_share over tir_cases(): (cases,). Deterministic, about a second."""
+    return np.array([tir_share(np.cos(np.radians(d)), r, e, n) for e, n, r, d in tir_cases()])
+
+
+def tir_fitted(alpha_scale=None):
+    """formulas.tir_share on tir_cases() with TIR_SHARE_ALPHA = alpha_scale (the shipped one by default); the coat's
+    roughness reaches it as Rough Coating's floor (refraction_roughness)."""
+    e, n, r, d = np.array(tir_cases(), float).T
+    floor = evaluate(F.refraction_roughness, top_roughness=r, eta=e)
+    saved = F.TIR_SHARE_ALPHA
+    F.TIR_SHARE_ALPHA = saved if alpha_scale is None else float(np.asarray(alpha_scale).ravel()[0])
+    try:
+        return evaluate(F.tir_share, cos_o=np.cos(np.radians(d)), view_eta=e, ior_ratio=n / e, roughness_floor=floor)
+    finally:
+        F.TIR_SHARE_ALPHA = saved
+
+
+def fit_tir(t, iterations=60):
+    """Least squares of TIR_SHARE_ALPHA to tir_table()."""
+    return least_squares(lambda x: tir_fitted(x) - t, [F.TIR_SHARE_ALPHA], iterations)
+
+
 def table():
     """path_cos over ETAS x ROUGHNESS x VIEWS_DEG. Deterministic (strata), a few seconds."""
     cos_o = np.cos(np.radians(VIEWS_DEG))
@@ -100,3 +145,7 @@ if __name__ == "__main__":
     th = fit(t)
     e = np.abs(errors(t, fitted(th)))
     print("refit", tuple(round(float(x), 4) for x in th), f"mean {e.mean():.4f} max {e.max():.4f}")
+    s = tir_table()
+    e = np.abs(tir_fitted() - s)
+    print(f"TIR share, shipped TIR_SHARE_ALPHA {F.TIR_SHARE_ALPHA}: mean {e.mean():.4f} max {e.max():.4f}; refit "
+          f"{float(fit_tir(s)[0]):.4f}")

@@ -607,14 +607,39 @@ color lama_drawn_fresnel(float cos_o, float view_eta, float alpha, color n, colo
     return (view_eta > 1.0001) ? lama_fresnel_conductor(clamp(cos_o, 0.0001, 1.0), n, k) / max(lama_fresnel_conductor(lama_lobe_fresnel_cos(cos_o, alpha), n, k), 0.0001) : color(1.0);
 }
 
+// Of the light a rough coat (relative IOR view_eta to the medium above it) refracts from a view at cos_o onto a
+// base of IOR ior_ratio times the coat's (below 1: a glass under a denser coat), the share that meets the base
+// beyond its critical angle and is totally reflected. A facet tilted toward the view by t refracts the light to
+// theta' + t from the normal, theta' = asin(sin(theta_o - t) / eta), which reaches the base's critical angle
+// (sin = ior_ratio) at tan t* = (n_b - sin theta_o) / (sqrt(eta^2 - n_b^2) - cos theta_o), n_b = ior_ratio eta;
+// of the visible facets (the in-plane slope marginal of GGX, weighted by cos theta_o + u sin theta_o) those
+// beyond it: (c G(u*) + S H(u*)) / (c G(-c/S) + S H(-c/S)), G(u) = (1 - u / sqrt(a^2 + u^2)) / 2,
+// H(u) = a^2 / (2 sqrt(a^2 + u^2)), a = TIR_SHARE_ALPHA alpha. The coat's roughness is the one its floor stands
+// for (refraction_roughness inverted: Rough Coating hands its base the floor, Smooth Coating none, so there the
+// share is 0). 0 over a denser base, without a coat or a rough one.
+float lama_tir_share(float cos_o, float view_eta, float ior_ratio, float roughness_floor)
+{
+    float e = max(view_eta, 1.0);
+    float n_b = max(ior_ratio, 0.0) * e;
+    float a = (1.202 * clamp(roughness_floor / max(min(sqrt(max((e - 1.0) * 0.7071067811865476, 0.0)), 1.0), 0.001), 0.0, 1.0)) * clamp(roughness_floor / max(min(sqrt(max((e - 1.0) * 0.7071067811865476, 0.0)), 1.0), 0.001), 0.0, 1.0);
+    float a2 = a * a;
+    float c = clamp(cos_o, 0.0, 1.0);
+    float S = sqrt((1.0 - c) * (1.0 + c));
+    float u = max(n_b - S, 0.0) / max(sqrt(max((e * e) - (n_b * n_b), 0.0)) - c, 0.0001);
+    float q = sqrt(a2 + (u * u));
+    float w = sqrt((((a2 * S) * S) + (c * c)) + 1e-12);
+    return (((e > 1.0001) * (ior_ratio < 1.0)) * (a > 0.0)) ? clamp((((c * 0.5) * (1.0 - (u / max(q, 1e-12)))) + ((S * a2) / (2.0 * max(q, 1e-12)))) / max(((0.5 * c) * (1.0 + (c / w))) + ((a2 * S) / (2.0 * w)), 1e-09), 0.0, 1.0) : 0.0;
+}
+
 // As seen_fresnel_conductor, for a dielectric base of relative IOR eta whose closure is drawn at alpha, in one
 // ratio: the Fresnel at the refracted angle over the one its drawn lobe applies, its lobe's average
-// (lobe_fresnel_cos_dielectric; as drawn_fresnel for a conductor). 1 without a coat or where it is no interface.
-// (The view's Fresnel as the divisor left the albedo check's glass bases 0.0106 and rough glass 0.0122 from the
-// walk, too dark at grazing.)
-float lama_seen_fresnel_dielectric(float cos_o, float view_eta, float eta, float alpha)
+// (lobe_fresnel_cos_dielectric; as drawn_fresnel for a conductor); of the light a rough coat sends beyond the base's
+// critical angle (tir = tir_share) all is reflected, F_t + tir (1 - F_t). 1 without a coat or where it is no
+// interface. (The view's Fresnel as the divisor left the albedo check's glass bases 0.0106 and rough glass 0.0122
+// from the walk, too dark at grazing.)
+float lama_seen_fresnel_dielectric(float cos_o, float view_eta, float eta, float alpha, float tir)
 {
-    return ((view_eta > 1.0001) * (abs(eta - 1.0) > 1e-06)) ? lama_fresnel_dielectric(lama_refracted_cos(cos_o, view_eta), eta) / max(lama_fresnel_dielectric(lama_lobe_fresnel_cos_dielectric(cos_o, alpha), eta), 0.0001) : 1.0;
+    return ((view_eta > 1.0001) * (abs(eta - 1.0) > 1e-06)) ? ((clamp(tir, 0.0, 1.0) * (1.0 - lama_fresnel_dielectric(lama_refracted_cos(cos_o, view_eta), eta))) + lama_fresnel_dielectric(lama_refracted_cos(cos_o, view_eta), eta)) / max(lama_fresnel_dielectric(lama_lobe_fresnel_cos_dielectric(cos_o, alpha), eta), 0.0001) : 1.0;
 }
 
 // Normal-incidence reflectance tint ((n-1)^2 + k^2) / ((n+1)^2 + k^2): the conductor's albedo

@@ -739,14 +739,54 @@ def drawn_fresnel(o, cos_o: FLOAT, view_eta: FLOAT, alpha: FLOAT, n: COLOR, k: C
     return o.select(o.gt(view_eta, 1.0 + ETA_EPS), f / o.max(lobe, 1e-4), o.color(1.0))
 
 
+# A rough coat's facets that lean toward the view refract its light further from the normal (rough_refracted_cos);
+# over a less dense base those beyond tan t* send it past the base's critical angle, where it reflects whole
+# (tir_share). The in-plane slope marginal of the visible facets gives the share in closed form; TIR_SHARE_ALPHA
+# scales the coat's alpha for the facets' tilts across the plane, which turn the light away from the normal too:
+# fitted (lab/lama_lab/rough_path.py) to a sampling of the refraction (coats of IOR 1.3-3 over bases of 1.33-1.7,
+# roughness 0.1-0.8, views 0-85 degrees), within 0.016 on average, 0.25 at most.
+TIR_SHARE_ALPHA = 1.202
+
+
 @formula
-def seen_fresnel_dielectric(o, cos_o: FLOAT, view_eta: FLOAT, eta: FLOAT, alpha: FLOAT) -> FLOAT:
+def tir_share(o, cos_o: FLOAT, view_eta: FLOAT, ior_ratio: FLOAT, roughness_floor: FLOAT) -> FLOAT:
+    """Of the light a rough coat (relative IOR view_eta to the medium above it) refracts from a view at cos_o onto a
+    base of IOR ior_ratio times the coat's (below 1: a glass under a denser coat), the share that meets the base
+    beyond its critical angle and is totally reflected. A facet tilted toward the view by t refracts the light to
+    theta' + t from the normal, theta' = asin(sin(theta_o - t) / eta), which reaches the base's critical angle
+    (sin = ior_ratio) at tan t* = (n_b - sin theta_o) / (sqrt(eta^2 - n_b^2) - cos theta_o), n_b = ior_ratio eta;
+    of the visible facets (the in-plane slope marginal of GGX, weighted by cos theta_o + u sin theta_o) those
+    beyond it: (c G(u*) + S H(u*)) / (c G(-c/S) + S H(-c/S)), G(u) = (1 - u / sqrt(a^2 + u^2)) / 2,
+    H(u) = a^2 / (2 sqrt(a^2 + u^2)), a = TIR_SHARE_ALPHA alpha. The coat's roughness is the one its floor stands
+    for (refraction_roughness inverted: Rough Coating hands its base the floor, Smooth Coating none, so there the
+    share is 0). 0 over a denser base, without a coat or a rough one."""
+    e = o.let("e", o.max(view_eta, 1.0))
+    n_b = o.let("n_b", o.max(ior_ratio, 0.0) * e)
+    k = o.min(o.sqrt(o.max((e - 1.0) * 0.7071067811865476, 0.0)), 1.0)
+    r = o.clamp(roughness_floor / o.max(k, 1e-3), 0.0, 1.0)
+    a = o.let("a", TIR_SHARE_ALPHA * r * r)
+    a2 = o.let("a2", a * a)
+    c = o.let("c", o.clamp(cos_o, 0.0, 1.0))
+    S = o.let("S", o.sqrt((1.0 - c) * (1.0 + c)))
+    u = o.let("u", o.max(n_b - S, 0.0) / o.max(o.sqrt(o.max(e * e - n_b * n_b, 0.0)) - c, 1e-4))
+    q = o.let("q", o.sqrt(a2 + u * u))
+    beyond = c * 0.5 * (1.0 - u / o.max(q, 1e-12)) + S * a2 / (2.0 * o.max(q, 1e-12))
+    w = o.let("w", o.sqrt(a2 * S * S + c * c + 1e-12))
+    visible = 0.5 * c * (1.0 + c / w) + a2 * S / (2.0 * w)
+    share = o.clamp(beyond / o.max(visible, 1e-9), 0.0, 1.0)
+    return o.select(o.gt(e, 1.0 + ETA_EPS) * o.lt(ior_ratio, 1.0) * o.gt(a, 0.0), share, 0.0)
+
+
+@formula
+def seen_fresnel_dielectric(o, cos_o: FLOAT, view_eta: FLOAT, eta: FLOAT, alpha: FLOAT, tir: FLOAT) -> FLOAT:
     """As seen_fresnel_conductor, for a dielectric base of relative IOR eta whose closure is drawn at alpha, in one
     ratio: the Fresnel at the refracted angle over the one its drawn lobe applies, its lobe's average
-    (lobe_fresnel_cos_dielectric; as drawn_fresnel for a conductor). 1 without a coat or where it is no interface.
-    (The view's Fresnel as the divisor left the albedo check's glass bases 0.0106 and rough glass 0.0122 from the
-    walk, too dark at grazing.)"""
+    (lobe_fresnel_cos_dielectric; as drawn_fresnel for a conductor); of the light a rough coat sends beyond the base's
+    critical angle (tir = tir_share) all is reflected, F_t + tir (1 - F_t). 1 without a coat or where it is no
+    interface. (The view's Fresnel as the divisor left the albedo check's glass bases 0.0106 and rough glass 0.0122
+    from the walk, too dark at grazing.)"""
     t = fresnel_dielectric(o, refracted_cos(o, cos_o, view_eta), eta)
+    t = o.fma(o.clamp(tir, 0.0, 1.0), 1.0 - t, t)
     lobe = fresnel_dielectric(o, lobe_fresnel_cos_dielectric(o, cos_o, alpha), eta)
     interface = o.gt(o.abs(eta - 1.0), 1e-6)
     return o.select(o.gt(view_eta, 1.0 + ETA_EPS) * interface, t / o.max(lobe, 1e-4), 1.0)
