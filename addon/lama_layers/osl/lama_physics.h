@@ -616,7 +616,7 @@ color lama_drawn_fresnel(float cos_o, float view_eta, float alpha, color n, colo
 // beyond it: (c G(u*) + S H(u*)) / (c G(-c/S) + S H(-c/S)), G(u) = (1 - u / sqrt(a^2 + u^2)) / 2,
 // H(u) = a^2 / (2 sqrt(a^2 + u^2)), a = TIR_SHARE_ALPHA alpha. The coat's roughness is the one its floor stands
 // for (refraction_roughness inverted: Rough Coating hands its base the floor, Smooth Coating none, so there the
-// share is 0). 0 over a denser base, without a coat or a rough one.
+// share is 0). 0 over a base as dense as the coat or denser, without a coat and under a smooth one.
 float lama_tir_share(float cos_o, float view_eta, float ior_ratio, float roughness_floor)
 {
     float e = max(view_eta, 1.0);

@@ -759,7 +759,7 @@ def tir_share(o, cos_o: FLOAT, view_eta: FLOAT, ior_ratio: FLOAT, roughness_floo
     beyond it: (c G(u*) + S H(u*)) / (c G(-c/S) + S H(-c/S)), G(u) = (1 - u / sqrt(a^2 + u^2)) / 2,
     H(u) = a^2 / (2 sqrt(a^2 + u^2)), a = TIR_SHARE_ALPHA alpha. The coat's roughness is the one its floor stands
     for (refraction_roughness inverted: Rough Coating hands its base the floor, Smooth Coating none, so there the
-    share is 0). 0 over a denser base, without a coat or a rough one."""
+    share is 0). 0 over a base as dense as the coat or denser, without a coat and under a smooth one."""
     e = o.let("e", o.max(view_eta, 1.0))
     n_b = o.let("n_b", o.max(ior_ratio, 0.0) * e)
     k = o.min(o.sqrt(o.max((e - 1.0) * 0.7071067811865476, 0.0)), 1.0)
