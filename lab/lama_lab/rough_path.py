@@ -16,6 +16,10 @@ optical depth ``DEPTH`` at normal incidence; ``fit`` fits ``formulas.ROUGH_PATH_
 up to 75 degrees; at 85 degrees under 0.6-0.8-rough coats of IOR 1.1-1.5 the walk's path is up to 30 % shorter,
 which the shipped form's saturation follows more closely than a form fitted to the sampling within 0.009.
 
+Over a base less dense than its coat (glass under IOR 2.2-3) the same refraction sends part of the light beyond the
+base's critical angle, where it reflects whole: ``tir_table`` samples that share and ``fit_tir`` fits
+``formulas.TIR_SHARE_ALPHA`` (``formulas.tir_share``) to it.
+
     PYTHONPATH=addon:lab python -m lama_lab.rough_path    (the fit's errors, and a refit)
 """
 
