@@ -39,8 +39,8 @@ DEPTH = 0.5  # the optical depth (-ln c) x at normal incidence the effective pat
 
 def refracted(cos_o, roughness, eta, strata=160):
     """The cosines (downward, > 0) of the light a rough interface (GGX alpha = roughness^2, relative IOR eta)
-    refracts from a view at cos_o, and their weights (the Fresnel transmission; 0 for a facet that sends it
-    upward)."""
+    refracts from a view at cos_o, their weights (the Fresnel transmission; 0 for a facet that sends it upward) and
+    the share G1 of each refracted ray the microsurface does not mask (Smith)."""
     u1, u2 = _strata(strata)
     s = np.sqrt(max(1.0 - cos_o * cos_o, 0.0))
     wo = np.broadcast_to(np.array([s, 0.0, cos_o]), (u1.size, 3))

@@ -511,8 +511,13 @@ def refraction_roughness(o, top_roughness: FLOAT, eta: FLOAT) -> FLOAT:
     as if its slopes were (eta - 1) / sqrt(2) of the top's. alpha scales with slope, roughness =
     sqrt(alpha): r_top sqrt((eta - 1) / sqrt 2), capped at Lama's clamp (the top's own roughness),
     0 at eta = 1 where a rough top is no interface (OpenPBR issue #239)."""
-    k = o.sqrt(o.max((eta - 1.0) * 0.7071067811865476, 0.0))
-    return o.clamp(top_roughness, 0.0, 1.0) * o.min(k, 1.0)
+    return o.clamp(top_roughness, 0.0, 1.0) * _floor_ratio(o, eta)
+
+
+def _floor_ratio(o, eta):
+    """refraction_roughness's floor over the top's roughness, min(sqrt((eta - 1) / sqrt 2), 1); tir_share inverts
+    it."""
+    return o.min(o.sqrt(o.max((eta - 1.0) * 0.7071067811865476, 0.0)), 1.0)
 
 
 @formula(outputs=("outside_ior", "roughness_floor", "view_eta", "above_normal", "coated"))
@@ -762,8 +767,7 @@ def tir_share(o, cos_o: FLOAT, view_eta: FLOAT, ior_ratio: FLOAT, roughness_floo
     share is 0). 0 over a base as dense as the coat or denser, without a coat and under a smooth one."""
     e = o.let("e", o.max(view_eta, 1.0))
     n_b = o.let("n_b", o.max(ior_ratio, 0.0) * e)
-    k = o.min(o.sqrt(o.max((e - 1.0) * 0.7071067811865476, 0.0)), 1.0)
-    r = o.clamp(roughness_floor / o.max(k, 1e-3), 0.0, 1.0)
+    r = o.clamp(roughness_floor / o.max(_floor_ratio(o, e), 1e-3), 0.0, 1.0)
     a = o.let("a", TIR_SHARE_ALPHA * r * r)
     a2 = o.let("a2", a * a)
     c = o.let("c", o.clamp(cos_o, 0.0, 1.0))
