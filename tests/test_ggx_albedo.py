@@ -104,20 +104,25 @@ def test_05_drawn_fresnel_limits():
     assert np.all(wide[-1] > narrow[-1]) and np.all(narrow[-1] > 1.0), (narrow[-1], wide[-1])
     # a dielectric base (seen_fresnel_dielectric, one ratio with the refracted angle's Fresnel): 1 without a coat
     # or an interface; for a smooth lobe the ratio to the refracted angle's Fresnel alone; a wide one brighter at
-    # grazing; the share tir a rough coat sends beyond the base's critical angle reflected whole (tir = 1: 1 / F_lobe)
+    # grazing; the share tir a rough coat sends beyond the base's critical angle reflected whole (tir = 1: 1 / F_lobe),
+    # and leaving as the trapped light does (beyond_tint, per channel: 0 takes it away, 1 keeps it all)
+    beyond = (1.0, 0.5, 0.0)
     for eta in (1.0, 1.47):
         np.testing.assert_array_equal(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=1.0, eta=eta,
-                                               alpha=0.5, tir=0.3), 1.0)
+                                               alpha=0.5, tir=0.3, beyond_tint=beyond), 1.0)
     np.testing.assert_array_equal(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.0, alpha=0.5,
-                                           tir=0.3), 1.0)
+                                           tir=0.3, beyond_tint=beyond), 1.0)
     t = evaluate(F.fresnel_dielectric, cos_i=evaluate(F.refracted_cos, cos_o=c, eta=2.2), eta=1.47)
     lobe = evaluate(F.fresnel_dielectric, cos_i=c, eta=1.47)
     np.testing.assert_allclose(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=1e-5,
-                                        tir=0.0), t / lobe, rtol=3e-3)
-    np.testing.assert_allclose(evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=1e-5,
-                                        tir=1.0), 1.0 / lobe, rtol=3e-3)
-    narrow, wide = (evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=a, tir=0.0)
-                    for a in (0.2, 0.5))
+                                        tir=0.0, beyond_tint=beyond), (t / lobe)[:, None] * np.ones(3), rtol=3e-3)
+    tir1 = evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=1e-5, tir=1.0,
+                    beyond_tint=beyond)
+    np.testing.assert_allclose(tir1[:, 0], 1.0 / lobe, rtol=3e-3)
+    np.testing.assert_allclose(tir1[:, 1], (t + 0.5 * (1.0 - t)) / lobe, rtol=3e-3)
+    np.testing.assert_allclose(tir1[:, 2], t / lobe, rtol=3e-3)
+    narrow, wide = (evaluate(F.seen_fresnel_dielectric, cos_o=c, view_eta=2.2, eta=1.47, alpha=a, tir=0.0,
+                             beyond_tint=beyond)[:, 0] for a in (0.2, 0.5))
     assert wide[-1] > narrow[-1], (narrow, wide)
 
 

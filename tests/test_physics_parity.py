@@ -97,6 +97,8 @@ DOMAINS = {
     "conductor_n": lambda n: _colors(n, 0.0, 3.0, extremes=((0, 0, 0), (0.18, 0.42, 1.37), (1.0, 1.0, 1.0))),
     "conductor_k": lambda n: _colors(n, 0.0, 5.0, extremes=((0, 0, 0), (3.42, 2.35, 1.77), (0.0, 5.0, 0.0))),
     "share": lambda n: _colors(n),
+    # base_weight's: over the weight, at most about 1 (above 1 only at grazing under a smooth low-IOR absorbing coat)
+    "beyond_tint": lambda n: _colors(n, 0.0, 1.2, extremes=((0, 0, 0), (1, 1, 1))),
     # glossy_bounces: the absorption along the view ray, cone_escape's shares, diffuse_exchange's exchange
     "tau": lambda n: _colors(n),
     "inside": lambda n: _with((0.0, 1.0, 1.0 / 9.0), n, 0.0, 1.0),

@@ -78,6 +78,41 @@ def test_04_limits():
     assert np.all(np.diff(evaluate(F.trapped_alpha, seen_alpha=a)) >= 0), "monotone"
 
 
+def test_04b_beyond_tint():
+    """What of the base's light sent beyond the escape cone leaves, over the weight (reference.beyond_tint, which a
+    glass base takes its total reflection under a rough denser coat with): 1 where nothing covers the base; 1 in a
+    lossless stack (a clear coat over a white base lets all light out, wherever it goes); at most 1 over a base
+    that absorbs, or under a coat that does, since the trapped light meets the base and crosses the coat more
+    often (the more the darker the base); under partial coverage the covered part's, mixed with 1 by coverage as
+    the weight is."""
+    gold = np.array([0.9, 0.7, 0.35])
+    c = np.linspace(0.0, 1.0, 11)
+    for mode in ("ROUGH_COATING", "SMOOTH_COATING"):
+        np.testing.assert_array_equal(R.beyond_tint(mode, c, top_ior=2.0, top_mix=0.0, base_roughness=0.4,
+                                                    base_albedo=gold, top_roughness=0.5), 1.0)
+    np.testing.assert_array_equal(R.beyond_tint("FRESNEL_BLEND", c, top_ior=2.0, base_roughness=0.4,
+                                                base_albedo=gold, top_roughness=0.5), 1.0)
+    for eta in (1.3, 2.2, 3.0):
+        for r in (0.0, 0.3, 0.6):
+            for r_top in (0.1, 0.6, 1.0):
+                layer = dict(top_ior=eta, base_roughness=r, top_roughness=r_top)
+                white = R.beyond_tint("ROUGH_COATING", c, base_albedo=np.ones(3), **layer)
+                np.testing.assert_allclose(white, 1.0, atol=1e-9, err_msg=str(layer))
+                dark = R.beyond_tint("ROUGH_COATING", c, base_albedo=gold, trapped_albedo=np.sqrt(gold), **layer)
+                tinted = R.beyond_tint("ROUGH_COATING", c, base_albedo=np.ones(3), absorption_color=(0.5, 0.8, 1.0),
+                                       top_thickness=0.5, **layer)
+                for b in (dark, tinted):
+                    assert np.all(np.isfinite(b)) and np.all((b >= 0.0) & (b < 1.0 + 1e-9)), (layer, b)
+                assert np.all(dark[..., 2] <= dark[..., 0] + 1e-12), (layer, dark)  # gold loses its blue sooner (a base
+                # rough enough to blend into the diffuse exchange sends all its light alike: 1)
+    # (Smooth Coating: Rough Coating's floor scales with coverage, so its covered part is not the full coat's)
+    layer = dict(top_ior=2.2, base_roughness=0.3, base_albedo=gold, top_roughness=0.6)
+    w_full, b_full = R.base_weight("SMOOTH_COATING", c, **layer), R.beyond_tint("SMOOTH_COATING", c, **layer)
+    w_half = R.base_weight("SMOOTH_COATING", c, top_mix=0.5, **layer)
+    b_half = R.beyond_tint("SMOOTH_COATING", c, top_mix=0.5, **layer)
+    np.testing.assert_allclose(b_half * w_half, 0.5 + 0.5 * b_full * w_full, rtol=1e-12)
+
+
 def test_05_albedo_under_a_coat():
     """A conductor's albedos under a coat are its relative Fresnel averaged over the coat's escape cone (returned
     light: the coat's Fresnel sends it back down inside the cone) and over the directions beyond it (trapped

@@ -174,15 +174,18 @@ class CountOps:
         return self._node(lambda a: a / max(float(np.linalg.norm(a)), 1e-30), [v])
 
 
-def count(f, values, varying, ops=None, **given):
+def count(f, values, varying, ops=None, used=None, **given):
     """({formula name: nodes}, outputs) of formula ``f``: the nodes left at render time and its outputs (to pass
     on). ``values`` by input name (the rest 0.5), ``varying`` the names of the inputs that depend on the view,
-    ``given`` inputs passed as they are (another count's outputs, on the same ``ops``: not counted again)."""
+    ``used`` the names of the outputs something reads (all by default: Blender drops the nodes only the others
+    need), ``given`` inputs passed as they are (another count's outputs, on the same ``ops``: not counted again)."""
     o = ops or CountOps()
     args = [given[name] if name in given else o.input(values.get(name, 0.5), kind, name in varying)
             for name, kind in f.inputs]
     out = f(o, *args)
-    return live(out if f.multiple else (out,), stop=given.values()), out
+    outs = out if f.multiple else (out,)
+    read = [x for (name, _kind), x in zip(f.outputs, outs, strict=True) if used is None or name in used]
+    return live(read, stop=given.values()), out
 
 
 def live(outputs, stop=()):
@@ -221,8 +224,9 @@ def native_rough_coating():
     fresnel_o = o.input(layer["fresnel_o"], FLOAT, True)
     flat = dict(cos_o=cos_o, fresnel_o=fresnel_o, cos_mirror=cos_o, fresnel_mirror=fresnel_o)
     out = {}
-    # nothing varies but the view, which comes in as cos_o and fresnel_o (given)
-    out["base_weight"], (weight, share) = count(F["base_weight"], layer, (), o, **flat)
+    # nothing varies but the view, which comes in as cos_o and fresnel_o (given); a native base reads no beyond_tint
+    out["base_weight"], (weight, share, _beyond) = count(F["base_weight"], layer, (), o,
+                                                         used=("weight", "trapped_share"), **flat)
     c = BENCHMARK_CONDUCTOR
     out["native_conductor"], (color, _approximate) = count(F["native_conductor"], c, (), o, cos_o=cos_o,
                                                            coat_tint=weight)

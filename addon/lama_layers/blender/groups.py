@@ -607,7 +607,7 @@ def _build_layer(tree, kind="layer"):
         fresnel = fresnel_view(b, eta, None, -700, y - 500)
         cos_m, fresnel_m = b.formula(F.mirror_view, [cos_o, fresnel, incoming, ng, base.outputs["normal"], eta],
                                      -550, y - 650, label="mirror view")
-        weight, share = b.formula(F.base_weight, [
+        weight, share, beyond = b.formula(F.base_weight, [
             cos_o, fresnel, cos_m, fresnel_m, coating, mix, top.outputs["ior"], s["outside_ior"],
             top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness, base.outputs["roughness"],
             floor, base.outputs["is_diffuse"], albedo, trapped_albedo, top.outputs["roughness"]], -400, y - 300,
@@ -617,14 +617,13 @@ def _build_layer(tree, kind="layer"):
         b.links.new(weight, tint.inputs[1])
         below = evaluate(b, base.outputs[child], 200, y, {
             "outside_ior": ior, "roughness_floor": floor, "view_eta": view_eta, "above_normal": above,
-            "coated": coated, "coat_tint": tint.outputs[0], "trapped_share": share, "as_top": s["as_top"],
-            "top_weight": s["top_weight"],
-            "below": s["below"]}, label="base under the top")
+            "coated": coated, "coat_tint": tint.outputs[0], "trapped_share": share, "beyond_tint": beyond,
+            "as_top": s["as_top"], "top_weight": s["top_weight"], "below": s["below"]}, label="base under the top")
         top_weight = b.math("MULTIPLY", mix, s["top_weight"], 400, y + 300)
         result = evaluate(b, top.outputs[child], 800, y + 200, {
             "outside_ior": s["outside_ior"], "roughness_floor": s["roughness_floor"], "view_eta": s["view_eta"],
             "above_normal": s["above_normal"], "coated": s["coated"], "coat_tint": s["coat_tint"],
-            "trapped_share": s["trapped_share"], "as_top": 1.0,
+            "trapped_share": s["trapped_share"], "beyond_tint": s["beyond_tint"], "as_top": 1.0,
             "top_weight": top_weight, "below": below}, label="top, over the base")
         b.links.new(result, cout.inputs["bsdf"])
         builds[protocol.build_name(depth)] = cout.outputs[0]

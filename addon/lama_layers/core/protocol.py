@@ -30,9 +30,9 @@ Bump VERSION whenever a field is added, removed, renamed or retyped.
 
 from dataclasses import dataclass
 
-# 6: trapped_share; 5: surface_ior; 4: conductor_n, conductor_k;
+# 7: beyond_tint; 6: trapped_share; 5: surface_ior; 4: conductor_n, conductor_k;
 # 3: depth-indexed builds, coat_tint and coated, plain node groups
-VERSION = 6
+VERSION = 7
 DEPTH = 8
 
 
@@ -61,6 +61,10 @@ BUILD_INPUTS = (
     Field("trapped_share", "VECTOR", (0.0, 0.0, 0.0),
           "Share of this material's light that the coat directly above returns to it, so that it leaves after "
           "further bounces, in a wider lobe (formulas.base_weight; a conductor draws it so).", "color"),
+    Field("beyond_tint", "VECTOR", (1.0, 1.0, 1.0),
+          "Colour, over coat_tint, the coats above put on light this material sends beyond the escape cone of the "
+          "coat directly above: it leaves only as trapped light (formulas.base_weight; a dielectric's total "
+          "reflection under a rough denser coat).", "color"),
     Field("as_top", "FLOAT", 0.0, "1 when evaluated as the top of a layer: return the lobes seen above over `below`."),
     Field("top_weight", "FLOAT", 1.0, "Coverage of this material when evaluated as a top (the layer's topMix)."),
     Field("below", "SHADER", None, "When as_top = 1: the complete shader under this material."),

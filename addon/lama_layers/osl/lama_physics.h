@@ -285,7 +285,7 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 //     light = first + later = y / (1 - E tau^2 (P - T1 - D)),
 // of which later / light = (tau (1 - P + D) trapped + E tau^2 (P - T1 - D) first) / y leaves later: the series in
 // two divisions, where adding its parts takes twice the nodes. With a smooth coat D = 0 and alpha_top = 0.
-void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, float tir, color e_out, color r_in, float roughness, float eta, float top_alpha, output color light_out, output color later_out)
+void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, float tir, color e_out, color r_in, float roughness, float eta, float top_alpha, output color light_out, output color later_out, output color beyond_out)
 {
     color E = clamp(albedo, 0.0, 1.0);
     float a = lama_alpha(clamp(roughness, 0.0, 1.0));
@@ -301,6 +301,7 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
     color returned = (E * tau2) * ((inside - direct) - tir);
     light_out = y / max(1.0 - returned, 1e-06);
     later_out = (beyond + (returned * first)) / max(y, 1e-06);
+    beyond_out = tau * trapped;
 }
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
@@ -329,7 +330,7 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 // the native implementation, one node where the formula takes twenty). cos_mirror, fresnel_mirror: the view a flat
 // base would be seen at to reflect where this one does, and F there (mirror_view; cos_o and fresnel_o for a flat
 // base): the glossy lobe's escape is taken there.
-void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color share_out)
+void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float eta, color absorption_color, float absorption_radius, float thickness, float base_roughness, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color share_out, output color beyond_out)
 {
     float e = max(eta, 1.0);
     float r_b = clamp(base_roughness, 0.0, 1.0);
@@ -371,14 +372,18 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     color survive_2 = survive + ((mw1 * lama_transmittance(absorption_color, x / max(mw1, 0.0001))) * lama_transmittance(absorption_color, x / max(mw1, 0.0001)));
     color light_29;
     color later_30;
-    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, r_b, e, a_top, light_29, later_30);
+    color beyond_31;
+    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, r_b, e, a_top, light_29, later_30, beyond_31);
     color w_diffuse = (tau * e_out_21) / max(1.0 - (Et * r_in_22), 1e-06);
     float e_clear = (1.0 - f_avg) / (e * e);
-    color light_31;
-    color later_32;
-    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top, light_31, later_32);
-    weight_out = mix(light_29, w_diffuse, clamp((r_b - 0.9) * 10.0, 0.0, 1.0));
-    share_out = later_32;
+    color light_32;
+    color later_33;
+    color beyond_34;
+    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top, light_32, later_33, beyond_34);
+    float blend = clamp((r_b - 0.9) * 10.0, 0.0, 1.0);
+    weight_out = mix(light_29, w_diffuse, blend);
+    share_out = later_33;
+    beyond_out = mix(beyond_31, w_diffuse, blend);
 }
 
 // Cosine-weighted average of a white GGX lobe's single-scattering albedo (GGX_EAVG_FIT): 1 when smooth,
@@ -483,17 +488,19 @@ void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geom
 // further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
 // the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
 // mirror_view's.
-void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out)
+void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out, output color beyond_tint_out)
 {
     float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
     float f = clamp(base_floor, 0.0, 1.0);
-    color weight_33;
-    color share_34;
-    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_33, share_34);
+    color weight_35;
+    color share_36;
+    color beyond_37;
+    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_35, share_36, beyond_37);
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
-    color weight = mix(color(1.0), weight_33, m);
+    color weight = mix(color(1.0), weight_35, m);
     weight_out = weight;
-    trapped_share_out = (m < 1.0) ? clamp(((m * share_34) * weight_33) / max(weight, 1e-06), 0.0, 1.0) : share_34;
+    trapped_share_out = (m < 1.0) ? clamp(((m * share_36) * weight_35) / max(weight, 1e-06), 0.0, 1.0) : share_36;
+    beyond_tint_out = max((m < 1.0) ? mix(color(1.0), beyond_37, m) : beyond_37, 0.0) / max(weight, 1e-06);
 }
 
 // Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
@@ -512,10 +519,10 @@ float lama_layer_roughness(float top_roughness, float base_roughness, float base
 color lama_layer_albedo(float top_mix, float top_ior, color top_albedo, color base_albedo, color coat_albedo, color absorption_color, float absorption_radius, float thickness)
 {
     float m = clamp(top_mix, 0.0, 1.0);
-    color e_out_35;
-    color r_in_36;
-    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_35, r_in_36);
-    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_35) * e_out_35, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
+    color e_out_38;
+    color r_in_39;
+    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_38, r_in_39);
+    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_38) * e_out_38, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
 }
 
 // A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0)).
@@ -634,12 +641,15 @@ float lama_tir_share(float cos_o, float view_eta, float ior_ratio, float roughne
 // As seen_fresnel_conductor, for a dielectric base of relative IOR eta whose closure is drawn at alpha, in one
 // ratio: the Fresnel at the refracted angle over the one its drawn lobe applies, its lobe's average
 // (lobe_fresnel_cos_dielectric; as drawn_fresnel for a conductor); of the light a rough coat sends beyond the base's
-// critical angle (tir = tir_share) all is reflected, F_t + tir (1 - F_t). 1 without a coat or where it is no
-// interface. (The view's Fresnel as the divisor left the albedo check's glass bases 0.0106 and rough glass 0.0122
-// from the walk, too dark at grazing.)
-float lama_seen_fresnel_dielectric(float cos_o, float view_eta, float eta, float alpha, float tir)
+// critical angle (tir = tir_share) all is reflected, F_t + tir (1 - F_t) beyond_tint: that light runs beyond the
+// coat's escape cone and leaves as the coat's trapped light does (beyond_tint, the layer's, over the coat_tint the
+// whole closure carries: the first reflection's; leaving as it, the glass bases under 0.6-rough coats of IOR 2.2-3
+// came out up to 0.10 too bright at grazing). 1 without a coat or where it is no interface. (The view's Fresnel as
+// the divisor left the albedo check's glass bases 0.0106 and rough glass 0.0122 from the walk, too dark at
+// grazing.)
+color lama_seen_fresnel_dielectric(float cos_o, float view_eta, float eta, float alpha, float tir, color beyond_tint)
 {
-    return ((view_eta > 1.0001) * (abs(eta - 1.0) > 1e-06)) ? ((clamp(tir, 0.0, 1.0) * (1.0 - lama_fresnel_dielectric(lama_refracted_cos(cos_o, view_eta), eta))) + lama_fresnel_dielectric(lama_refracted_cos(cos_o, view_eta), eta)) / max(lama_fresnel_dielectric(lama_lobe_fresnel_cos_dielectric(cos_o, alpha), eta), 0.0001) : 1.0;
+    return ((view_eta > 1.0001) * (abs(eta - 1.0) > 1e-06)) ? (((clamp(tir, 0.0, 1.0) * max(beyond_tint, 0.0)) * (1.0 - lama_fresnel_dielectric(lama_refracted_cos(cos_o, view_eta), eta))) + lama_fresnel_dielectric(lama_refracted_cos(cos_o, view_eta), eta)) / max(lama_fresnel_dielectric(lama_lobe_fresnel_cos_dielectric(cos_o, alpha), eta), 0.0001) : color(1.0);
 }
 
 // Normal-incidence reflectance tint ((n-1)^2 + k^2) / ((n+1)^2 + k^2): the conductor's albedo
@@ -676,11 +686,11 @@ void lama_conductor_fresnel_averages(color n, color k, float mu_c, output color 
 void lama_conductor_albedos(color n, color k, float eta, output color returned_out, output color trapped_out)
 {
     float mu_c = lama_critical_cos(eta);
-    color cone_37;
-    color beyond_38;
-    lama_conductor_fresnel_averages(n, k, mu_c, cone_37, beyond_38);
-    returned_out = cone_37;
-    trapped_out = beyond_38;
+    color cone_40;
+    color beyond_41;
+    lama_conductor_fresnel_averages(n, k, mu_c, cone_40, beyond_41);
+    returned_out = cone_40;
+    trapped_out = beyond_41;
 }
 
 // A smooth dielectric base's albedos (its IOR relative to the coat above it, eta_b, below 1 under a denser
@@ -739,18 +749,18 @@ void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float
 {
     color n_rel = conductor_n / max(ior, 0.0001);
     color k_rel = conductor_k / max(ior, 0.0001);
-    color returned_39;
-    color trapped_40;
-    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_39, trapped_40);
+    color returned_42;
+    color trapped_43;
+    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_42, trapped_43);
     float eta_s = lama_relative_ior(max(surface_ior, 1.0), max(ior, 1.0));
     float f_avg = lama_fresnel_average(eta_s);
     float leave = (1.0 - f_avg) / (eta_s * eta_s);
     color d_tint = clamp(albedo / max(lama_dielectric_albedo(interior_ior, color(1.0)), 1e-06), 0.0, 1.0);
-    float returned_41;
-    float trapped_42;
-    lama_dielectric_albedos(interior_ior / max(ior, 0.0001), max(ior, 1.0), returned_41, trapped_42);
-    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_39 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * returned_41 : albedo;
-    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_40 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * trapped_42 : albedo;
+    float returned_44;
+    float trapped_45;
+    lama_dielectric_albedos(interior_ior / max(ior, 0.0001), max(ior, 1.0), returned_44, trapped_45);
+    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_42 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * returned_44 : albedo;
+    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_43 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * trapped_45 : albedo;
 }
 
 // Volume Absorption inputs for a Lama Dielectric's interior: sigma_a = -ln(absorptionColor) /

@@ -336,9 +336,9 @@ def _cone_escape(o, view, eta, roughness, through):
     return P, P * o.mix(1.0 - fresnel_average(o, eta), through, near)
 
 
-@formula(outputs=("light", "later"))
+@formula(outputs=("light", "later", "beyond"))
 def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, tir: FLOAT,
-                   e_out: COLOR, r_in: COLOR, roughness: FLOAT, eta: FLOAT, top_alpha: FLOAT) -> (COLOR, COLOR):
+                   e_out: COLOR, r_in: COLOR, roughness: FLOAT, eta: FLOAT, top_alpha: FLOAT) -> (COLOR, COLOR, COLOR):
     """The light a glossy base (this albedo E and roughness) sends out through a coat of relative IOR eta, per unit
     it reflects first, and the share of it that leaves only after further bounces on the base.
     Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape); of the
@@ -378,13 +378,13 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     beyond = o.let("beyond", tau * (1.0 - P + D) * trapped)
     y = o.let("y", first + beyond)
     returned = o.let("returned", E * tau2 * (P - T1 - D))  # what the base sends back into the cone, per bounce
-    return y / o.max(1.0 - returned, 1e-6), (beyond + returned * first) / o.max(y, 1e-6)
+    return y / o.max(1.0 - returned, 1e-6), (beyond + returned * first) / o.max(y, 1e-6), tau * trapped
 
 
-@formula(outputs=("weight", "share"))
+@formula(outputs=("weight", "share", "beyond"))
 def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mirror: FLOAT, eta: FLOAT,
                    absorption_color: COLOR, absorption_radius: FLOAT, thickness: FLOAT, base_roughness: FLOAT,
-                   base_albedo: COLOR, trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR):
+                   base_albedo: COLOR, trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR, COLOR):
     """Weight of the base under a coat beyond the view-side Fresnel that the top's layering
     already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
     base reflects first (its albedo E is the closure's own), and the share of it that leaves only after
@@ -440,14 +440,15 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
         t = transmittance(o, absorption_color, x / o.max(m, 1e-4))
         survive = o.let("survive", survive + m * t * t)
     survive = o.select(o.gt(x, 0.0), survive / o.max(mu_c, 1e-6), o.color(1.0))
-    w_lobe, _later = glossy_bounces(o, E, Et, tau, P, T1, tir, e_out, survive - e_out, r_b, e, a_top)
+    w_lobe, _later, w_beyond = glossy_bounces(o, E, Et, tau, P, T1, tir, e_out, survive - e_out, r_b, e, a_top)
     # diffuse base
     w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - Et * r_in, 1e-6))
     # the share as if the coat were clear (docstring): then e_out is the hemispherical transmittance from
     # inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out
     e_clear = o.let("e_clear", (1.0 - f_avg) / (e * e))
-    _light, share = glossy_bounces(o, E, Et, 1.0, P, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top)
-    return o.mix(w_lobe, w_diffuse, o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0)), share
+    _light, share, _beyond = glossy_bounces(o, E, Et, 1.0, P, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top)
+    blend = o.let("blend", o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0))
+    return o.mix(w_lobe, w_diffuse, blend), share, o.mix(w_beyond, w_diffuse, blend)
 
 
 # The white GGX lobe's average single-scattering albedo, E_avg = 1 - c0 a^2 / (1 + c1 a + c2 a^2): the fit
@@ -572,11 +573,11 @@ def mirror_view(o, cos_o: FLOAT, fresnel_o: FLOAT, incoming: VECTOR, geometric_n
     return o.select(bumped, cos_m, cos_o), o.select(bumped, fresnel_dielectric(o, cos_m, e), fresnel_o)
 
 
-@formula(outputs=("weight", "trapped_share"))
+@formula(outputs=("weight", "trapped_share", "beyond_tint"))
 def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mirror: FLOAT, coating: FLOAT,
                 top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
                 thickness: FLOAT, base_roughness: FLOAT, base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR,
-                trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR):
+                trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR, COLOR):
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
     roughness with the floor's added (alpha^2 + alpha_floor^2; a diffuse base is fully rough), blended toward 1
     by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
@@ -589,13 +590,16 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
     r = o.let("r", o.clamp(o.max(base_roughness, base_is_diffuse), 0.0, 1.0))
     f = o.let("f", o.clamp(base_floor, 0.0, 1.0))
     r_b = o.sqrt(o.sqrt(r * r * r * r + f * f * f * f))
-    w, share = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror, coat_eta(o, top_ior, outside_ior),
-                              absorption_color, absorption_radius, thickness, r_b, base_albedo, trapped_albedo,
-                              top_roughness)
+    w, share, beyond = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror,
+                                      coat_eta(o, top_ior, outside_ior), absorption_color, absorption_radius,
+                                      thickness, r_b, base_albedo, trapped_albedo, top_roughness)
     m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
     weight = o.let("weight", o.mix(o.color(1.0), w, m))
     # fully covered (m = 1, a constant in most materials) the share is coating_weight's as it is: no nodes
-    return weight, o.select(o.lt(m, 1.0), o.clamp(m * share * w / o.max(weight, 1e-6), 0.0, 1.0), share)
+    partial = o.lt(m, 1.0)
+    share = o.select(partial, o.clamp(m * share * w / o.max(weight, 1e-6), 0.0, 1.0), share)
+    beyond = o.select(partial, o.mix(o.color(1.0), beyond, m), beyond)
+    return weight, share, o.max(beyond, 0.0) / o.max(weight, 1e-6)
 
 
 @formula
@@ -782,15 +786,19 @@ def tir_share(o, cos_o: FLOAT, view_eta: FLOAT, ior_ratio: FLOAT, roughness_floo
 
 
 @formula
-def seen_fresnel_dielectric(o, cos_o: FLOAT, view_eta: FLOAT, eta: FLOAT, alpha: FLOAT, tir: FLOAT) -> FLOAT:
+def seen_fresnel_dielectric(o, cos_o: FLOAT, view_eta: FLOAT, eta: FLOAT, alpha: FLOAT, tir: FLOAT,
+                            beyond_tint: COLOR) -> COLOR:
     """As seen_fresnel_conductor, for a dielectric base of relative IOR eta whose closure is drawn at alpha, in one
     ratio: the Fresnel at the refracted angle over the one its drawn lobe applies, its lobe's average
     (lobe_fresnel_cos_dielectric; as drawn_fresnel for a conductor); of the light a rough coat sends beyond the base's
-    critical angle (tir = tir_share) all is reflected, F_t + tir (1 - F_t). 1 without a coat or where it is no
-    interface. (The view's Fresnel as the divisor left the albedo check's glass bases 0.0106 and rough glass 0.0122
-    from the walk, too dark at grazing.)"""
+    critical angle (tir = tir_share) all is reflected, F_t + tir (1 - F_t) beyond_tint: that light runs beyond the
+    coat's escape cone and leaves as the coat's trapped light does (beyond_tint, the layer's, over the coat_tint the
+    whole closure carries: the first reflection's; leaving as it, the glass bases under 0.6-rough coats of IOR 2.2-3
+    came out up to 0.10 too bright at grazing). 1 without a coat or where it is no interface. (The view's Fresnel as
+    the divisor left the albedo check's glass bases 0.0106 and rough glass 0.0122 from the walk, too dark at
+    grazing.)"""
     t = fresnel_dielectric(o, refracted_cos(o, cos_o, view_eta), eta)
-    t = o.fma(o.clamp(tir, 0.0, 1.0), 1.0 - t, t)
+    t = o.fma(o.clamp(tir, 0.0, 1.0) * o.max(beyond_tint, 0.0), 1.0 - t, t)
     lobe = fresnel_dielectric(o, lobe_fresnel_cos_dielectric(o, cos_o, alpha), eta)
     interface = o.gt(o.abs(eta - 1.0), 1e-6)
     return o.select(o.gt(view_eta, 1.0 + ETA_EPS) * interface, t / o.max(lobe, 1e-4), 1.0)

@@ -11,7 +11,8 @@ from .. import nodedefs
 from . import formulas as F
 from .ops import evaluate
 
-__all__ = ["F", "evaluate", "mode_flags", "base_situation", "base_weight", "trapped_share", "conductor_albedos_under"]
+__all__ = ["F", "evaluate", "mode_flags", "base_situation", "base_weight", "trapped_share", "beyond_tint",
+           "conductor_albedos_under"]
 
 
 def mode_flags(mode, base_is_diffuse=False):
@@ -64,6 +65,12 @@ def trapped_share(mode, cos_o, **layer):
     """The share of the base's light that leaves only after further bounces, which the layer hands its base
     (base_weight's second output); as base_weight."""
     return _base_weight(mode, cos_o, **layer)[1]
+
+
+def beyond_tint(mode, cos_o, **layer):
+    """What of the base's light sent beyond the coat's escape cone leaves, over base_weight (base_weight's third
+    output, which the layer hands its base); as base_weight."""
+    return _base_weight(mode, cos_o, **layer)[2]
 
 
 def conductor_albedos_under(n, k, ior):
