@@ -100,17 +100,26 @@ def _grid():
 
 
 @contextlib.contextmanager
-def constants(fit=None, trap=None):
-    """The formulas evaluated with ESCAPE_FIT = fit and ESCAPE_TRAP = trap (None: the shipped ones) in the block."""
-    shipped = F.ESCAPE_FIT, F.ESCAPE_TRAP
+def patched(**values):
+    """The formulas evaluated, in the block, with each fitted constant named here (formulas.ESCAPE_FIT, ...) set
+    to its value: a tuple of floats for a tuple constant, a float for a float one; None keeps the shipped one. The
+    shipped values are restored however the block ends. What every fit in the lab evaluates its candidates by."""
+    shipped = {name: getattr(F, name) for name in values}
     try:
-        if fit is not None:
-            F.ESCAPE_FIT = tuple(float(x) for x in fit)
-        if trap is not None:
-            F.ESCAPE_TRAP = tuple(float(x) for x in trap)
+        for name, value in values.items():
+            if value is not None:
+                old = shipped[name]
+                setattr(F, name, tuple(float(x) for x in value) if isinstance(old, tuple)
+                        else float(np.asarray(value).ravel()[0]))
         yield
     finally:
-        F.ESCAPE_FIT, F.ESCAPE_TRAP = shipped
+        for name, value in shipped.items():
+            setattr(F, name, value)
+
+
+def constants(fit=None, trap=None):
+    """The formulas evaluated with ESCAPE_FIT = fit and ESCAPE_TRAP = trap (None: the shipped ones) in the block."""
+    return patched(ESCAPE_FIT=fit, ESCAPE_TRAP=trap)
 
 
 def fitted_escape(theta=None):

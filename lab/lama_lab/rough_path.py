@@ -28,7 +28,7 @@ import numpy as np
 from lama_layers.core.physics import formulas as F
 from lama_layers.core.physics.ops import evaluate
 
-from .escape import _fresnel, _strata, least_squares, sample_visible_normal, smith_g1
+from .escape import _fresnel, _strata, least_squares, patched, sample_visible_normal, smith_g1
 from .stochastic import _refract
 
 ETAS = (1.05, 1.1, 1.2, 1.3, 1.5, 1.8, 2.2, 2.5, 3.0)
@@ -94,12 +94,8 @@ def tir_fitted(alpha_scale=None):
     roughness reaches it as Rough Coating's floor (refraction_roughness)."""
     e, n, r, d = np.array(tir_cases(), float).T
     floor = evaluate(F.refraction_roughness, top_roughness=r, eta=e)
-    saved = F.TIR_SHARE_ALPHA
-    F.TIR_SHARE_ALPHA = saved if alpha_scale is None else float(np.asarray(alpha_scale).ravel()[0])
-    try:
+    with patched(TIR_SHARE_ALPHA=alpha_scale):
         return evaluate(F.tir_share, cos_o=np.cos(np.radians(d)), view_eta=e, ior_ratio=n / e, roughness_floor=floor)
-    finally:
-        F.TIR_SHARE_ALPHA = saved
 
 
 def fit_tir(t, iterations=60):
@@ -116,12 +112,8 @@ def table():
 def fitted(theta=None):
     """formulas.rough_refracted_cos on the grid with ROUGH_PATH_FIT = theta (the shipped one by default)."""
     e, r, d = np.meshgrid(ETAS, ROUGHNESS, VIEWS_DEG, indexing="ij")
-    fit = F.ROUGH_PATH_FIT if theta is None else tuple(theta)
-    saved, F.ROUGH_PATH_FIT = F.ROUGH_PATH_FIT, fit
-    try:
+    with patched(ROUGH_PATH_FIT=theta):
         return evaluate(F.rough_refracted_cos, cos_o=np.cos(np.radians(d)), eta=e, roughness=r)
-    finally:
-        F.ROUGH_PATH_FIT = saved
 
 
 def smooth():

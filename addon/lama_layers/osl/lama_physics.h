@@ -804,15 +804,18 @@ float lama_native_seen_alpha(float seen_alpha, color share)
 }
 
 // Directional albedo of a rough dielectric top's reflection (what Cycles' layer() takes from its
-// LUT): the Fresnel at a cosine moved toward the normal by alpha, over 1 + 1.5 alpha^2. Rough facets
-// face a grazing view more squarely, and the roughest lose light into the interior by multiple
-// scattering. Fitted by hand to the stochastic reference (a rough dielectric over black, IOR 1.1-3,
-// views 0-85 degrees): within 0.06 up to roughness 0.6, 0.13 at roughness 1 and grazing (the smooth
-// Fresnel there: 0.54 off); exactly the smooth Fresnel at roughness 0.
+// LUT): the smooth Fresnel at a cosine moved toward the normal by u, over 1 + v1 alpha^q (TOP_ALBEDO_FIT; u and
+// the divisor depend on the roughness alone, so for a constant one the mix costs what the smooth Fresnel does).
+// Rough facets face a grazing view more squarely, and the roughest lose light into the interior by multiple
+// scattering. Against the random walk over black (IOR 1.05-3, roughness 0-1): 0.0061 off on average at 0-85
+// degrees, 0.061 at most (the hand-made form before, F(c + (1 - c) alpha) / (1 + 1.5 alpha^2): 0.0123, too dark
+// by 0.02-0.03 at 65-75 degrees under roughness 0.3-0.6); exactly the smooth Fresnel at roughness 0.
 float lama_top_albedo(float cos_o, float eta, float roughness)
 {
-    float a = lama_alpha(roughness);
-    return lama_fresnel_dielectric(clamp(cos_o, 0.0, 1.0) + ((1.0 - clamp(cos_o, 0.0, 1.0)) * a), eta) / (1.0 + ((1.5 * a) * a));
+    float r = clamp(roughness, 0.0, 1.0);
+    float a = r * r;
+    float u = (1.8612 * pow(a, 1.2195)) / (1.0 + (5.5748 * pow(a, 1.7447)));
+    return clamp(lama_fresnel_dielectric(clamp(cos_o, 0.0, 1.0) + ((1.0 - clamp(cos_o, 0.0, 1.0)) * u), eta) / (1.0 + (0.8361 * pow(a, 1.8788))), 0.0, 1.0);
 }
 
 // A dielectric top as a Fresnel mix: (1 - fac) below + fac glossy(color). fac = topMix x the

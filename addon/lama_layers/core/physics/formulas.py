@@ -970,17 +970,27 @@ def native_seen_alpha(o, seen_alpha: FLOAT, share: COLOR) -> FLOAT:
     return o.mix(seen_alpha, trapped_alpha(o, seen_alpha), mean_channel(o, share))
 
 
+# The rough dielectric top's reflection albedo, F(c + (1 - c) u, eta) / (1 + v1 a^q), u = u1 a^p1 / (1 + u2 a^p2):
+# (u1, p1, u2, p2, v1, q) fitted (lab/lama_lab/top_albedo.py) to the random walk over black, IOR 1.05-3, roughness
+# 0-1, views 0-89 degrees.
+TOP_ALBEDO_FIT = (1.8612, 1.2195, 5.5748, 1.7447, 0.8361, 1.8788)
+
+
 @formula
 def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     """Directional albedo of a rough dielectric top's reflection (what Cycles' layer() takes from its
-    LUT): the Fresnel at a cosine moved toward the normal by alpha, over 1 + 1.5 alpha^2. Rough facets
-    face a grazing view more squarely, and the roughest lose light into the interior by multiple
-    scattering. Fitted by hand to the stochastic reference (a rough dielectric over black, IOR 1.1-3,
-    views 0-85 degrees): within 0.06 up to roughness 0.6, 0.13 at roughness 1 and grazing (the smooth
-    Fresnel there: 0.54 off); exactly the smooth Fresnel at roughness 0."""
-    a = o.let("a", alpha(o, roughness))
+    LUT): the smooth Fresnel at a cosine moved toward the normal by u, over 1 + v1 alpha^q (TOP_ALBEDO_FIT; u and
+    the divisor depend on the roughness alone, so for a constant one the mix costs what the smooth Fresnel does).
+    Rough facets face a grazing view more squarely, and the roughest lose light into the interior by multiple
+    scattering. Against the random walk over black (IOR 1.05-3, roughness 0-1): 0.0061 off on average at 0-85
+    degrees, 0.061 at most (the hand-made form before, F(c + (1 - c) alpha) / (1 + 1.5 alpha^2): 0.0123, too dark
+    by 0.02-0.03 at 65-75 degrees under roughness 0.3-0.6); exactly the smooth Fresnel at roughness 0."""
+    u1, p1, u2, p2, v1, q = TOP_ALBEDO_FIT
+    r = o.let("r", o.clamp(roughness, 0.0, 1.0))
+    a = o.let("a", r * r)  # alpha without alpha()'s floor: 0 at roughness 0, where u = 0 and the divisor 1
+    u = o.let("u", u1 * o.pow(a, p1) / (1.0 + u2 * o.pow(a, p2)))
     c = o.clamp(cos_o, 0.0, 1.0)
-    return fresnel_dielectric(o, c + (1.0 - c) * a, eta) / (1.0 + 1.5 * a * a)
+    return o.clamp(fresnel_dielectric(o, c + (1.0 - c) * u, eta) / (1.0 + v1 * o.pow(a, q)), 0.0, 1.0)
 
 
 @formula(outputs=("color", "fac"))
