@@ -121,21 +121,29 @@ def test_13_seen_alpha_widens_by_eta_and_respects_the_floor():
 
 
 def test_13b_the_weight_adds_the_floor_to_the_base_slopes():
-    """Rough Coating's weight sees the base with alpha^2 = alpha_base^2 + alpha_floor^2 (slope variances add): a
-    rough base under a rough coat traps more light, so it is weighted as one rougher than either alone; with
-    either alone it is that one's roughness (Smooth Coating, no floor: the base's own)."""
+    """The weight sees the base with alpha^2 = alpha_base^2 + alpha_floor^2 (slope variances add; the floor is the
+    top's scattering, refraction_roughness): a rough base under a rough coat traps more light, so it is weighted
+    as one rougher than either alone; a smooth base as the floor. The top scatters in both coating modes: their
+    weights are the same, only the base's drawn roughness differs (Smooth Coating hands its base no floor)."""
     cos = np.linspace(0.05, 1.0, 20)
-    coat = dict(top_ior=3.0, top_roughness=0.3, base_albedo=(0.9, 0.7, 0.4))
+    gold = (0.9, 0.7, 0.4)
+    coat = dict(top_ior=3.0, top_roughness=0.3, base_albedo=gold)
     floor = float(evaluate(F.refraction_roughness, top_roughness=0.3, eta=3.0))
     assert floor == pytest.approx(0.3)
+    fresnel = evaluate(F.fresnel_dielectric, cos_i=cos, eta=3.0)
 
-    def smooth(r):  # the same coat without a floor, base of roughness r
-        return ref.base_weight("SMOOTH_COATING", cos, base_roughness=r, **coat)
+    def weight(r):  # the coating weight itself for a base of roughness r under this coat
+        return evaluate(F.coating_weight, cos_o=cos, fresnel_o=fresnel, cos_mirror=cos, fresnel_mirror=fresnel,
+                        eta=3.0, absorption_color=(1, 1, 1), absorption_radius=1.0, thickness=0.0, base_roughness=r,
+                        base_albedo=gold, trapped_albedo=gold, top_roughness=0.3)[0]
     both = ref.base_weight("ROUGH_COATING", cos, base_roughness=0.3, **coat)
-    np.testing.assert_allclose(both, smooth(0.3 * 2 ** 0.25), rtol=1e-9)
-    assert np.all(both < smooth(0.3) - 1e-3), "rougher than either alone: more is trapped under IOR 3"
-    np.testing.assert_allclose(ref.base_weight("ROUGH_COATING", cos, base_roughness=0.0, **coat), smooth(floor),
+    np.testing.assert_allclose(both, weight(0.3 * 2 ** 0.25), rtol=1e-9)
+    assert np.all(both < weight(0.3) - 1e-3), "rougher than either alone: more is trapped under IOR 3"
+    np.testing.assert_allclose(ref.base_weight("ROUGH_COATING", cos, base_roughness=0.0, **coat), weight(floor),
                                rtol=1e-6)
+    for r in (0.0, 0.3, 0.7):
+        np.testing.assert_array_equal(ref.base_weight("SMOOTH_COATING", cos, base_roughness=r, **coat),
+                                      ref.base_weight("ROUGH_COATING", cos, base_roughness=r, **coat))
 
 
 def test_14_absorption_volume_leaves_the_colour_after_one_radius():

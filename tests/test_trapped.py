@@ -105,11 +105,13 @@ def test_04b_beyond_tint():
                     assert np.all(np.isfinite(b)) and np.all((b >= 0.0) & (b < 1.0 + 1e-9)), (layer, b)
                 assert np.all(dark[..., 2] <= dark[..., 0] + 1e-12), (layer, dark)  # gold loses its blue sooner (a base
                 # rough enough to blend into the diffuse exchange sends all its light alike: 1)
-    # (Smooth Coating: Rough Coating's floor scales with coverage, so its covered part is not the full coat's)
-    layer = dict(top_ior=2.2, base_roughness=0.3, base_albedo=gold, top_roughness=0.6)
-    w_full, b_full = R.base_weight("SMOOTH_COATING", c, **layer), R.beyond_tint("SMOOTH_COATING", c, **layer)
-    w_half = R.base_weight("SMOOTH_COATING", c, top_mix=0.5, **layer)
-    b_half = R.beyond_tint("SMOOTH_COATING", c, top_mix=0.5, **layer)
+    # (a smooth coat: a rough one's scattering, the floor, scales with coverage, so its covered part is not the full
+    # coat's)
+    layer = dict(top_ior=2.2, base_roughness=0.3, base_albedo=gold, top_roughness=0.0,
+                 absorption_color=(0.5, 0.8, 1.0), top_thickness=0.5)
+    w_full, b_full = R.base_weight("ROUGH_COATING", c, **layer), R.beyond_tint("ROUGH_COATING", c, **layer)
+    w_half = R.base_weight("ROUGH_COATING", c, top_mix=0.5, **layer)
+    b_half = R.beyond_tint("ROUGH_COATING", c, top_mix=0.5, **layer)
     np.testing.assert_allclose(b_half * w_half, 0.5 + 0.5 * b_full * w_full, rtol=1e-12)
 
 

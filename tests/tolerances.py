@@ -23,7 +23,7 @@ PARITY_ILL_CONDITIONED = {"mirror_view": 1e-4}
 PARITY_EEVEE = 2e-3
 # Native (Blender's own BSDF nodes) against the exact OSL implementation, furnace mean per channel: the
 # native conductor under a coat is a glossy lobe coloured by the Fresnel at the view angle, a native top's
-# albedo a fit of Cycles' LUT (docs/engines.md).
+# albedo a fit of the rough dielectric's albedo to the walk, where Cycles takes its LUT (docs/engines.md).
 NATIVE_VS_OSL_MEAN = 0.03
 # EEVEE against Cycles: a Principled-coat control's own gap, plus this (the issue's 5 %).
 EEVEE_MARGIN = 0.05

@@ -483,20 +483,21 @@ void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geom
 }
 
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
-// roughness with the floor's added (alpha^2 + alpha_floor^2; a diffuse base is fully rough), blended toward 1
+// roughness with the top's scattering added (alpha^2 + alpha_floor^2, the floor Rough Coating raises the base's
+// drawn roughness to, refraction_roughness, in Smooth Coating too; a diffuse base is fully rough), blended toward 1
 // by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
 // further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
 // the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
 // mirror_view's.
 void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out, output color beyond_tint_out)
 {
+    float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
-    float f = clamp(base_floor, 0.0, 1.0);
+    float f = clamp(max(base_floor, lama_refraction_roughness(top_roughness, lama_coat_eta(top_ior, outside_ior)) * m), 0.0, 1.0);
     color weight_35;
     color share_36;
     color beyond_37;
     lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_35, share_36, beyond_37);
-    float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     color weight = mix(color(1.0), weight_35, m);
     weight_out = weight;
     trapped_share_out = (m < 1.0) ? clamp(((m * share_36) * weight_35) / max(weight, 1e-06), 0.0, 1.0) : share_36;
@@ -815,7 +816,7 @@ float lama_top_albedo(float cos_o, float eta, float roughness)
     float r = clamp(roughness, 0.0, 1.0);
     float a = r * r;
     float u = (1.8612 * pow(a, 1.2195)) / (1.0 + (5.5748 * pow(a, 1.7447)));
-    return clamp(lama_fresnel_dielectric(clamp(cos_o, 0.0, 1.0) + ((1.0 - clamp(cos_o, 0.0, 1.0)) * u), eta) / (1.0 + (0.8361 * pow(a, 1.8788))), 0.0, 1.0);
+    return lama_fresnel_dielectric(clamp(cos_o, 0.0, 1.0) + ((1.0 - clamp(cos_o, 0.0, 1.0)) * u), eta) / (1.0 + (0.8361 * pow(a, 1.8788)));
 }
 
 // A dielectric top as a Fresnel mix: (1 - fac) below + fac glossy(color). fac = topMix x the

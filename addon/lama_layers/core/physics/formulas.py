@@ -579,21 +579,25 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
                 thickness: FLOAT, base_roughness: FLOAT, base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR,
                 trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR, COLOR):
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
-    roughness with the floor's added (alpha^2 + alpha_floor^2; a diffuse base is fully rough), blended toward 1
+    roughness with the top's scattering added (alpha^2 + alpha_floor^2, the floor Rough Coating raises the base's
+    drawn roughness to, refraction_roughness, in Smooth Coating too; a diffuse base is fully rough), blended toward 1
     by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
     further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
     the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
     mirror_view's."""
     # the top's scattering (the floor) and the base's own slopes add as variances: a rough base under a rough coat
     # traps more than either alone (the drawn lobe keeps Lama's clamp, seen_alpha); a diffuse base is fully rough
-    # (alpha = roughness^2 without alpha()'s floor, so that a mirror under a smooth coat stays one)
+    # (alpha = roughness^2 without alpha()'s floor, so that a mirror under a smooth coat stays one). The top scatters
+    # the light it lets through whether or not the mode clamps the base's drawn roughness: Smooth Coating (no
+    # floor in the situation) takes the top's own here, so that only the drawn lobe tells the two modes apart
+    m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
+    scatter = refraction_roughness(o, top_roughness, coat_eta(o, top_ior, outside_ior)) * m
     r = o.let("r", o.clamp(o.max(base_roughness, base_is_diffuse), 0.0, 1.0))
-    f = o.let("f", o.clamp(base_floor, 0.0, 1.0))
+    f = o.let("f", o.clamp(o.max(base_floor, scatter), 0.0, 1.0))
     r_b = o.sqrt(o.sqrt(r * r * r * r + f * f * f * f))
     w, share, beyond = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror,
                                       coat_eta(o, top_ior, outside_ior), absorption_color, absorption_radius,
                                       thickness, r_b, base_albedo, trapped_albedo, top_roughness)
-    m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
     weight = o.let("weight", o.mix(o.color(1.0), w, m))
     # fully covered (m = 1, a constant in most materials) the share is coating_weight's as it is: no nodes
     partial = o.lt(m, 1.0)
@@ -990,7 +994,7 @@ def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     a = o.let("a", r * r)  # alpha without alpha()'s floor: 0 at roughness 0, where u = 0 and the divisor 1
     u = o.let("u", u1 * o.pow(a, p1) / (1.0 + u2 * o.pow(a, p2)))
     c = o.clamp(cos_o, 0.0, 1.0)
-    return o.clamp(fresnel_dielectric(o, c + (1.0 - c) * u, eta) / (1.0 + v1 * o.pow(a, q)), 0.0, 1.0)
+    return fresnel_dielectric(o, c + (1.0 - c) * u, eta) / (1.0 + v1 * o.pow(a, q))  # in [0, 1]: F is, u, a >= 0
 
 
 @formula(outputs=("color", "fac"))
