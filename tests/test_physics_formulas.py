@@ -28,8 +28,8 @@ def test_02_top_of_ior_one_without_absorption_is_identity(mode, diffuse):
     w = ref.base_weight(mode, COS, top_ior=1.0, base_is_diffuse=diffuse, base_albedo=(0.8, 0.8, 0.8),
                         top_roughness=0.7)
     assert np.allclose(w, 1.0)
-    ior, floor, eta, _c = ref.base_situation(mode, top_ior=1.0, top_roughness=0.7)
-    assert (ior, floor, eta) == (1.0, 0.0, 1.0)  # a rough top of IOR 1 roughens nothing (OpenPBR #239)
+    ior, floor, eta, _c, scatter = ref.base_situation(mode, top_ior=1.0, top_roughness=0.7)
+    assert (ior, floor, eta, scatter) == (1.0, 0.0, 1.0, 0.0)  # a rough top of IOR 1 roughens nothing (OpenPBR #239)
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -37,7 +37,7 @@ def test_03_top_mix_zero_is_identity(mode):
     w = ref.base_weight(mode, COS, top_ior=2.0, top_mix=0.0, absorption_color=(0, 0, 0), top_thickness=5.0,
                         top_roughness=0.8)
     assert np.allclose(w, 1.0)
-    assert ref.base_situation(mode, top_ior=2.0, top_roughness=0.8, top_mix=0.0)[:3] == (1.0, 0.0, 1.0)
+    assert ref.base_situation(mode, top_ior=2.0, top_roughness=0.8, top_mix=0.0) == (1.0, 0.0, 1.0, 0.0, 0.0)
 
 
 @pytest.mark.parametrize("eta", [1.0, 1.5, 3.0])
@@ -105,11 +105,21 @@ def test_11_refraction_roughness_vanishes_without_an_interface_and_is_capped():
 
 
 def test_12_nested_coats_compound_the_view_eta_and_keep_the_largest_floor():
-    outside, floor, eta, coated = ref.base_situation("ROUGH_COATING", top_ior=1.5, top_roughness=0.5)
+    """The view eta compounds; each floor keeps the largest of the coats': the drawn one (roughness_floor) Rough
+    Coating's alone, the scatter floor every coating mode's (a Smooth Coating over Rough Coating: the outer's
+    scatter, the inner's drawn floor 0)."""
+    outside, floor, eta, coated, scatter = ref.base_situation("ROUGH_COATING", top_ior=1.5, top_roughness=0.5)
+    assert scatter == floor > 0.0
     inner = ref.base_situation("SMOOTH_COATING", outside_ior=outside, roughness_floor=floor, view_eta=eta,
-                               coated=coated, top_ior=1.8, top_roughness=0.1)
+                               coated=coated, top_ior=1.8, top_roughness=0.1, scatter_floor=scatter)
     assert inner[0] == pytest.approx(1.8) and inner[2] == pytest.approx(1.5 * 1.8 / 1.5)
-    assert inner[1] == pytest.approx(floor) and inner[3] == 1.0
+    assert inner[1] == pytest.approx(floor) and inner[3] == 1.0 and inner[4] == pytest.approx(scatter)
+    rough_inner = float(evaluate(F.refraction_roughness, top_roughness=0.9, eta=1.8 / 1.5))
+    smooth_outer = ref.base_situation("SMOOTH_COATING", top_ior=1.5, top_roughness=0.5)
+    assert smooth_outer[1] == 0.0 and smooth_outer[4] == pytest.approx(floor)
+    under_smooth = ref.base_situation("SMOOTH_COATING", outside_ior=1.5, top_ior=1.8, top_roughness=0.9,
+                                      scatter_floor=smooth_outer[4])
+    assert under_smooth[1] == 0.0 and under_smooth[4] == pytest.approx(max(floor, rough_inner))
 
 
 def test_13_seen_alpha_widens_by_eta_and_respects_the_floor():

@@ -70,6 +70,7 @@ DOMAINS = {
     "top_roughness": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     "base_roughness": lambda n: _with((0.0, 1.0, 0.5), n, 0.0, 1.0),
     "roughness_floor": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
+    "scatter_floor": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     "base_floor": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     "f0": lambda n: _with((0.0, 0.04, 0.99, 1.0), n, 0.0, 1.0),
     "reflectivity": lambda n: rng.uniform(0.0, 1.0, n),

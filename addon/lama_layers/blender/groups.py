@@ -596,11 +596,12 @@ def _build_layer(tree, kind="layer"):
         cin, cout = _zone(b, -1000, y, 2600)
         s = {f.name: cin.outputs[f.name] for f in protocol.BUILD_INPUTS}
         child = protocol.build_name(min(depth + 1, protocol.DEPTH - 1))
-        ior, floor, view_eta, above, coated = b.formula(
+        ior, floor, view_eta, above, coated, scatter = b.formula(
             F.base_situation, [coating, rough, mix, s["outside_ior"], s["roughness_floor"], s["view_eta"],
                                s["above_normal"], s["coated"], top.outputs["ior"], top.outputs["roughness"],
                                top.outputs["normal"], top.outputs["absorption_color"],
-                               top.outputs["absorption_radius"], thickness], -700, y + 200, label="base situation")
+                               top.outputs["absorption_radius"], thickness, s["scatter_floor"]], -700, y + 200,
+            label="base situation")
         ng, incoming = view(b, cin, -900, y - 300)
         cos_o = cos_view(b, ng, incoming, -700, y - 300)
         eta = b.formula(F.coat_eta, [top.outputs["ior"], s["outside_ior"]], -900, y - 500)
@@ -610,18 +611,20 @@ def _build_layer(tree, kind="layer"):
         weight, share, beyond = b.formula(F.base_weight, [
             cos_o, fresnel, cos_m, fresnel_m, coating, mix, top.outputs["ior"], s["outside_ior"],
             top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness, base.outputs["roughness"],
-            floor, base.outputs["is_diffuse"], albedo, trapped_albedo, top.outputs["roughness"]], -400, y - 300,
+            scatter, base.outputs["is_diffuse"], albedo, trapped_albedo, top.outputs["roughness"]], -400, y - 300,
             label="base weight")
         tint = b.node("ShaderNodeVectorMath", -150, y - 300, operation="MULTIPLY", label="base tint")
         b.links.new(s["coat_tint"], tint.inputs[0])
         b.links.new(weight, tint.inputs[1])
         below = evaluate(b, base.outputs[child], 200, y, {
-            "outside_ior": ior, "roughness_floor": floor, "view_eta": view_eta, "above_normal": above,
+            "outside_ior": ior, "roughness_floor": floor, "scatter_floor": scatter, "view_eta": view_eta,
+            "above_normal": above,
             "coated": coated, "coat_tint": tint.outputs[0], "trapped_share": share, "beyond_tint": beyond,
             "as_top": s["as_top"], "top_weight": s["top_weight"], "below": s["below"]}, label="base under the top")
         top_weight = b.math("MULTIPLY", mix, s["top_weight"], 400, y + 300)
         result = evaluate(b, top.outputs[child], 800, y + 200, {
-            "outside_ior": s["outside_ior"], "roughness_floor": s["roughness_floor"], "view_eta": s["view_eta"],
+            "outside_ior": s["outside_ior"], "roughness_floor": s["roughness_floor"],
+            "scatter_floor": s["scatter_floor"], "view_eta": s["view_eta"],
             "above_normal": s["above_normal"], "coated": s["coated"], "coat_tint": s["coat_tint"],
             "trapped_share": s["trapped_share"], "beyond_tint": s["beyond_tint"], "as_top": 1.0,
             "top_weight": top_weight, "below": below}, label="top, over the base")

@@ -30,7 +30,7 @@ Bump VERSION whenever a field is added, removed, renamed or retyped.
 
 from dataclasses import dataclass
 
-# 7: beyond_tint; 6: trapped_share; 5: surface_ior; 4: conductor_n, conductor_k;
+# 7: beyond_tint, scatter_floor; 6: trapped_share; 5: surface_ior; 4: conductor_n, conductor_k;
 # 3: depth-indexed builds, coat_tint and coated, plain node groups
 VERSION = 7
 DEPTH = 8
@@ -50,6 +50,10 @@ BUILD_INPUTS = (
     Field("outside_ior", "FLOAT", 1.0,
           "Absolute IOR of the medium directly above (1 = air, the top's IOR under a coat)."),
     Field("roughness_floor", "FLOAT", 0.0, "Minimum roughness imposed by a rough layer above (Rough Coating)."),
+    Field("scatter_floor", "FLOAT", 0.0,
+          "Roughness the rough coats above spread the light they let through to, whether or not they raise this "
+          "material's drawn roughness to it (roughness_floor: Rough Coating's): what their scattering does to the "
+          "light's energy (formulas.base_situation; a dielectric's total reflection under a rough denser coat)."),
     Field("view_eta", "FLOAT", 1.0,
           "Relative IOR of the (smooth) interfaces the material is seen through, 1 = none: "
           "widens its lobe and refracts its view angle."),

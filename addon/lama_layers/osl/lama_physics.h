@@ -442,18 +442,22 @@ float lama_refraction_roughness(float top_roughness, float eta)
 // Relative IOR: the medium above the base is the top (OpenPBR's lerp by coverage). Refraction
 // through the top, treated as smooth: the base is seen through eta = top IOR / outside IOR, blended
 // toward 1 by coverage and compounded with the interfaces above; a bumpy top's normal distorts it.
-// Rough Coating clamps the base's roughness up to what the top's refraction scatters it to.
+// Rough Coating clamps the base's roughness up to what the top's refraction scatters it to (roughness_floor);
+// scatter_floor is that roughness in both coating modes, whether or not the base is drawn with it: what the
+// top's spread of the light it lets through does to the light's energy (base_weight, tir_share).
 // coated says the base is under a coat that does something -- an interface or absorption -- so its
 // tint varies with the view (the native conductor then leaves Cycles' exact closure).
-void lama_base_situation(float coating, float rough, float top_mix, float outside_ior, float roughness_floor, float view_eta, vector above_normal, float coated, float top_ior, float top_roughness, vector top_normal, color absorption_color, float absorption_radius, float thickness, output float outside_ior_out, output float roughness_floor_out, output float view_eta_out, output vector above_normal_out, output float coated_out)
+void lama_base_situation(float coating, float rough, float top_mix, float outside_ior, float roughness_floor, float view_eta, vector above_normal, float coated, float top_ior, float top_roughness, vector top_normal, color absorption_color, float absorption_radius, float thickness, float scatter_floor, output float outside_ior_out, output float roughness_floor_out, output float view_eta_out, output vector above_normal_out, output float coated_out, output float scatter_floor_out)
 {
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     float eta = top_ior / max(outside_ior, 0.0001);
+    float spread = lama_refraction_roughness(top_roughness, eta) * m;
     outside_ior_out = ((top_ior - outside_ior) * m) + outside_ior;
-    roughness_floor_out = max(roughness_floor, lama_refraction_roughness(top_roughness, eta) * (m * clamp(rough, 0.0, 1.0)));
+    roughness_floor_out = max(roughness_floor, spread * clamp(rough, 0.0, 1.0));
     view_eta_out = view_eta * (((eta - 1.0) * m) + 1.0);
     above_normal_out = (coating > 0.5) ? top_normal : above_normal;
     coated_out = max(coated, (m > 0.0) * max(abs(eta - 1.0) > 0.0001, (max(thickness, 0.0) * (1.0 - min(absorption_color[0], min(absorption_color[1], absorption_color[2])))) > 0.0));
+    scatter_floor_out = max(scatter_floor, spread);
 }
 
 // The relative IOR a coating weight sees the coat with (at least 1).
@@ -483,21 +487,22 @@ void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geom
 }
 
 // The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
-// roughness with the top's scattering added (alpha^2 + alpha_floor^2, the floor Rough Coating raises the base's
-// drawn roughness to, refraction_roughness, in Smooth Coating too; a diffuse base is fully rough), blended toward 1
+// roughness with the top's scattering added (alpha^2 + alpha_floor^2, base_floor = base_situation's
+// scatter_floor: the floor Rough Coating raises the base's drawn roughness to, in Smooth Coating too; a diffuse
+// base is fully rough), blended toward 1
 // by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
 // further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
 // the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
 // mirror_view's.
 void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out, output color beyond_tint_out)
 {
-    float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
-    float f = clamp(max(base_floor, lama_refraction_roughness(top_roughness, lama_coat_eta(top_ior, outside_ior)) * m), 0.0, 1.0);
+    float f = clamp(base_floor, 0.0, 1.0);
     color weight_35;
     color share_36;
     color beyond_37;
     lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_35, share_36, beyond_37);
+    float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     color weight = mix(color(1.0), weight_35, m);
     weight_out = weight;
     trapped_share_out = (m < 1.0) ? clamp(((m * share_36) * weight_35) / max(weight, 1e-06), 0.0, 1.0) : share_36;
@@ -622,9 +627,10 @@ color lama_drawn_fresnel(float cos_o, float view_eta, float alpha, color n, colo
 // (sin = ior_ratio) at tan t* = (n_b - sin theta_o) / (sqrt(eta^2 - n_b^2) - cos theta_o), n_b = ior_ratio eta;
 // of the visible facets (the in-plane slope marginal of GGX, weighted by cos theta_o + u sin theta_o) those
 // beyond it: (c G(u*) + S H(u*)) / (c G(-c/S) + S H(-c/S)), G(u) = (1 - u / sqrt(a^2 + u^2)) / 2,
-// H(u) = a^2 / (2 sqrt(a^2 + u^2)), a = TIR_SHARE_ALPHA alpha. The coat's roughness is the one its floor stands
-// for (refraction_roughness inverted: Rough Coating hands its base the floor, Smooth Coating none, so there the
-// share is 0). 0 over a base as dense as the coat or denser, without a coat and under a smooth one.
+// H(u) = a^2 / (2 sqrt(a^2 + u^2)), a = TIR_SHARE_ALPHA alpha. The coat's roughness is the one its scatter floor
+// stands for (refraction_roughness inverted; both coating modes hand their base that floor, scatter_floor, whether
+// or not they draw it rougher). 0 over a base as dense as the coat or denser, without a coat and under a smooth
+// one.
 float lama_tir_share(float cos_o, float view_eta, float ior_ratio, float roughness_floor)
 {
     float e = max(view_eta, 1.0);

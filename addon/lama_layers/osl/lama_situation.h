@@ -8,6 +8,8 @@
         string help = "Absolute IOR of the medium directly above (1 = air, the top's IOR under a coat)." ]], \
     float roughness_floor = 0.0 [[ string label = "Roughness Floor", string page = "Situation", \
         string help = "Minimum roughness imposed by a rough layer above (Rough Coating)." ]], \
+    float scatter_floor = 0.0 [[ string label = "Scatter Floor", string page = "Situation", \
+        string help = "Roughness the rough coats above spread the light they let through to, whether or not they raise this material's drawn roughness to it (roughness_floor: Rough Coating's): what their scattering does to the light's energy (formulas.base_situation; a dielectric's total reflection under a rough denser coat)." ]], \
     float view_eta = 1.0 [[ string label = "View Eta", string page = "Situation", \
         string help = "Relative IOR of the (smooth) interfaces the material is seen through, 1 = none: widens its lobe and refracts its view angle." ]], \
     normal above_normal = normal(0.0, 0.0, 0.0) [[ string label = "Above Normal", string page = "Situation", \

@@ -521,29 +521,32 @@ def _floor_ratio(o, eta):
     return o.min(o.sqrt(o.max((eta - 1.0) * 0.7071067811865476, 0.0)), 1.0)
 
 
-@formula(outputs=("outside_ior", "roughness_floor", "view_eta", "above_normal", "coated"))
+@formula(outputs=("outside_ior", "roughness_floor", "view_eta", "above_normal", "coated", "scatter_floor"))
 def base_situation(o, coating: FLOAT, rough: FLOAT, top_mix: FLOAT, outside_ior: FLOAT, roughness_floor: FLOAT,
                    view_eta: FLOAT, above_normal: VECTOR, coated: FLOAT, top_ior: FLOAT, top_roughness: FLOAT,
                    top_normal: VECTOR, absorption_color: COLOR, absorption_radius: FLOAT,
-                   thickness: FLOAT) -> (FLOAT, FLOAT, FLOAT, VECTOR, FLOAT):
+                   thickness: FLOAT, scatter_floor: FLOAT) -> (FLOAT, FLOAT, FLOAT, VECTOR, FLOAT, FLOAT):
     """The situation a layer evaluates its base in. coating = 1 for Rough and Smooth Coating (0 for
     Fresnel Blend, which evaluates the base as if the top were absent), rough = 1 for Rough Coating.
     Relative IOR: the medium above the base is the top (OpenPBR's lerp by coverage). Refraction
     through the top, treated as smooth: the base is seen through eta = top IOR / outside IOR, blended
     toward 1 by coverage and compounded with the interfaces above; a bumpy top's normal distorts it.
-    Rough Coating clamps the base's roughness up to what the top's refraction scatters it to.
+    Rough Coating clamps the base's roughness up to what the top's refraction scatters it to (roughness_floor);
+    scatter_floor is that roughness in both coating modes, whether or not the base is drawn with it: what the
+    top's spread of the light it lets through does to the light's energy (base_weight, tir_share).
     coated says the base is under a coat that does something -- an interface or absorption -- so its
     tint varies with the view (the native conductor then leaves Cycles' exact closure)."""
     m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
     eta = o.let("eta", top_ior / o.max(outside_ior, 1e-4))
     below_ior = o.fma(top_ior - outside_ior, m, outside_ior)
     below_view_eta = view_eta * o.fma(eta - 1.0, m, 1.0)
-    floor = o.max(roughness_floor, refraction_roughness(o, top_roughness, eta) * (m * o.clamp(rough, 0.0, 1.0)))
+    spread = o.let("spread", refraction_roughness(o, top_roughness, eta) * m)
+    floor = o.max(roughness_floor, spread * o.clamp(rough, 0.0, 1.0))
     normal = o.select(o.gt(coating, 0.5), top_normal, above_normal)
     interface = o.gt(o.abs(eta - 1.0), ETA_EPS)
     absorbs = o.gt(o.max(thickness, 0.0) * (1.0 - o.min_channel(absorption_color)), 0.0)
     active = o.gt(m, 0.0) * o.max(interface, absorbs)
-    return below_ior, floor, below_view_eta, normal, o.max(coated, active)
+    return below_ior, floor, below_view_eta, normal, o.max(coated, active), o.max(scatter_floor, spread)
 
 
 @formula
@@ -579,25 +582,25 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
                 thickness: FLOAT, base_roughness: FLOAT, base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR,
                 trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR, COLOR):
     """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
-    roughness with the top's scattering added (alpha^2 + alpha_floor^2, the floor Rough Coating raises the base's
-    drawn roughness to, refraction_roughness, in Smooth Coating too; a diffuse base is fully rough), blended toward 1
+    roughness with the top's scattering added (alpha^2 + alpha_floor^2, base_floor = base_situation's
+    scatter_floor: the floor Rough Coating raises the base's drawn roughness to, in Smooth Coating too; a diffuse
+    base is fully rough), blended toward 1
     by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
     further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
     the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
     mirror_view's."""
     # the top's scattering (the floor) and the base's own slopes add as variances: a rough base under a rough coat
     # traps more than either alone (the drawn lobe keeps Lama's clamp, seen_alpha); a diffuse base is fully rough
-    # (alpha = roughness^2 without alpha()'s floor, so that a mirror under a smooth coat stays one). The top scatters
-    # the light it lets through whether or not the mode clamps the base's drawn roughness: Smooth Coating (no
-    # floor in the situation) takes the top's own here, so that only the drawn lobe tells the two modes apart
-    m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
-    scatter = refraction_roughness(o, top_roughness, coat_eta(o, top_ior, outside_ior)) * m
+    # (alpha = roughness^2 without alpha()'s floor, so that a mirror under a smooth coat stays one). base_floor is
+    # base_situation's scatter_floor: the top scatters the light it lets through whether or not the mode clamps the
+    # base's drawn roughness, so only the drawn lobe tells the two coating modes apart
     r = o.let("r", o.clamp(o.max(base_roughness, base_is_diffuse), 0.0, 1.0))
-    f = o.let("f", o.clamp(o.max(base_floor, scatter), 0.0, 1.0))
+    f = o.let("f", o.clamp(base_floor, 0.0, 1.0))
     r_b = o.sqrt(o.sqrt(r * r * r * r + f * f * f * f))
     w, share, beyond = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror,
                                       coat_eta(o, top_ior, outside_ior), absorption_color, absorption_radius,
                                       thickness, r_b, base_albedo, trapped_albedo, top_roughness)
+    m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
     weight = o.let("weight", o.mix(o.color(1.0), w, m))
     # fully covered (m = 1, a constant in most materials) the share is coating_weight's as it is: no nodes
     partial = o.lt(m, 1.0)
@@ -770,9 +773,10 @@ def tir_share(o, cos_o: FLOAT, view_eta: FLOAT, ior_ratio: FLOAT, roughness_floo
     (sin = ior_ratio) at tan t* = (n_b - sin theta_o) / (sqrt(eta^2 - n_b^2) - cos theta_o), n_b = ior_ratio eta;
     of the visible facets (the in-plane slope marginal of GGX, weighted by cos theta_o + u sin theta_o) those
     beyond it: (c G(u*) + S H(u*)) / (c G(-c/S) + S H(-c/S)), G(u) = (1 - u / sqrt(a^2 + u^2)) / 2,
-    H(u) = a^2 / (2 sqrt(a^2 + u^2)), a = TIR_SHARE_ALPHA alpha. The coat's roughness is the one its floor stands
-    for (refraction_roughness inverted: Rough Coating hands its base the floor, Smooth Coating none, so there the
-    share is 0). 0 over a base as dense as the coat or denser, without a coat and under a smooth one."""
+    H(u) = a^2 / (2 sqrt(a^2 + u^2)), a = TIR_SHARE_ALPHA alpha. The coat's roughness is the one its scatter floor
+    stands for (refraction_roughness inverted; both coating modes hand their base that floor, scatter_floor, whether
+    or not they draw it rougher). 0 over a base as dense as the coat or denser, without a coat and under a smooth
+    one."""
     e = o.let("e", o.max(view_eta, 1.0))
     n_b = o.let("n_b", o.max(ior_ratio, 0.0) * e)
     r = o.clamp(roughness_floor / o.max(_floor_ratio(o, e), 1e-3), 0.0, 1.0)

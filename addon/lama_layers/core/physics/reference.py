@@ -24,31 +24,32 @@ def mode_flags(mode, base_is_diffuse=False):
 
 def base_situation(mode, *, outside_ior=1.0, roughness_floor=0.0, view_eta=1.0, coated=0.0, top_ior=1.5,
                    top_roughness=0.0, top_mix=1.0, base_is_diffuse=False, absorption_color=(1, 1, 1),
-                   absorption_radius=1.0, top_thickness=0.0):
-    """(outside_ior, roughness_floor, view_eta, coated) a layer in ``mode`` evaluates its base with."""
+                   absorption_radius=1.0, top_thickness=0.0, scatter_floor=0.0):
+    """(outside_ior, roughness_floor, view_eta, coated, scatter_floor) a layer in ``mode`` evaluates its base
+    with."""
     c, r = mode_flags(mode, base_is_diffuse)
-    ior, floor, eta, _normal, coat = evaluate(
+    ior, floor, eta, _normal, coat, scatter = evaluate(
         F.base_situation, coating=c, rough=r, top_mix=top_mix, outside_ior=outside_ior, roughness_floor=roughness_floor,
         view_eta=view_eta, above_normal=(0.0, 0.0, 0.0), coated=coated, top_ior=top_ior, top_roughness=top_roughness,
         top_normal=(0.0, 0.0, 0.0), absorption_color=absorption_color, absorption_radius=absorption_radius,
-        thickness=top_thickness)
-    return float(ior), float(floor), float(eta), float(coat)
+        thickness=top_thickness, scatter_floor=scatter_floor)
+    return float(ior), float(floor), float(eta), float(coat), float(scatter)
 
 
 def _base_weight(mode, cos_o, *, top_ior, top_mix=1.0, outside_ior=1.0, absorption_color=(1, 1, 1),
                  absorption_radius=1.0, top_thickness=0.0, base_roughness=0.0, base_is_diffuse=False,
                  base_albedo=(0, 0, 0), trapped_albedo=None, top_roughness=0.0, roughness_floor=0.0):
     c, _r = mode_flags(mode, base_is_diffuse)
-    _ior, floor, _eta, _coat = base_situation(mode, outside_ior=outside_ior, roughness_floor=roughness_floor,
-                                              top_ior=top_ior, top_roughness=top_roughness, top_mix=top_mix,
-                                              base_is_diffuse=base_is_diffuse)
+    *_situation, scatter = base_situation(mode, outside_ior=outside_ior, roughness_floor=roughness_floor,
+                                          scatter_floor=roughness_floor, top_ior=top_ior, top_roughness=top_roughness,
+                                          top_mix=top_mix, base_is_diffuse=base_is_diffuse)
     cos_o = np.asarray(cos_o, float)
     eta = evaluate(F.coat_eta, top_ior=top_ior, outside_ior=outside_ior)
     fresnel_o = evaluate(F.fresnel_dielectric, cos_i=cos_o, eta=np.full(cos_o.shape, eta))
     return evaluate(F.base_weight, cos_o=cos_o, fresnel_o=fresnel_o, cos_mirror=cos_o, fresnel_mirror=fresnel_o,
                     coating=c, top_mix=top_mix, top_ior=top_ior, outside_ior=outside_ior,
                     absorption_color=absorption_color, absorption_radius=absorption_radius,
-                    thickness=top_thickness, base_roughness=base_roughness, base_floor=floor,
+                    thickness=top_thickness, base_roughness=base_roughness, base_floor=scatter,
                     base_is_diffuse=float(base_is_diffuse), base_albedo=base_albedo,
                     trapped_albedo=base_albedo if trapped_albedo is None else trapped_albedo,
                     top_roughness=top_roughness)
