@@ -68,7 +68,7 @@ def test_04_tir_share_limits():
     c = np.cos(np.radians([0.0, 30.0, 60.0, 75.0, 85.0]))
 
     def share(view_eta=3.0, ratio=0.5, floor=0.6):
-        return evaluate(F.tir_share, cos_o=c, view_eta=view_eta, ior_ratio=ratio, roughness_floor=floor)
+        return evaluate(F.tir_share, cos_o=c, view_eta=view_eta, ior_ratio=ratio, scatter_floor=floor)
 
     for kw in ({"view_eta": 1.0}, {"floor": 0.0}, {"ratio": 1.0}, {"ratio": 1.4}):
         np.testing.assert_array_equal(share(**kw), 0.0, err_msg=str(kw))

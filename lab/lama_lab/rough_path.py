@@ -91,11 +91,11 @@ def tir_table():
 
 def tir_fitted(alpha_scale=None):
     """formulas.tir_share on tir_cases() with TIR_SHARE_ALPHA = alpha_scale (the shipped one by default); the coat's
-    roughness reaches it as Rough Coating's floor (refraction_roughness)."""
+    roughness reaches it as the coating modes' scatter floor (refraction_roughness)."""
     e, n, r, d = np.array(tir_cases(), float).T
     floor = evaluate(F.refraction_roughness, top_roughness=r, eta=e)
     with patched(TIR_SHARE_ALPHA=alpha_scale):
-        return evaluate(F.tir_share, cos_o=np.cos(np.radians(d)), view_eta=e, ior_ratio=n / e, roughness_floor=floor)
+        return evaluate(F.tir_share, cos_o=np.cos(np.radians(d)), view_eta=e, ior_ratio=n / e, scatter_floor=floor)
 
 
 def fit_tir(t, iterations=60):

@@ -285,6 +285,8 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 //     light = first + later = y / (1 - E tau^2 (P - T1 - D)),
 // of which later / light = (tau (1 - P + D) trapped + E tau^2 (P - T1 - D) first) / y leaves later: the series in
 // two divisions, where adding its parts takes twice the nodes. With a smooth coat D = 0 and alpha_top = 0.
+// beyond = tau trapped: what leaves of a unit of light the base sends beyond the cone (a glass's total reflection
+// under a rough denser coat, tir_share).
 void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, float tir, color e_out, color r_in, float roughness, float eta, float top_alpha, output color light_out, output color later_out, output color beyond_out)
 {
     color E = clamp(albedo, 0.0, 1.0);
@@ -323,6 +325,8 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 //   diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
 //                inside: tau e_out / (1 - E' r_in), E' = trapped_albedo (most of r_in is total
 //                internal reflection, which meets the base beyond the escape cone).
+// beyond: what leaves of a unit of light the base sends beyond the escape cone (glossy_bounces' third part; the
+// diffuse exchange's where the base blends into it).
 // tau: the absorption along the refracted view ray (rough_refracted_cos: through a rough coat it runs further
 // from the normal; the smooth refraction's path left the walk's absorbing 0.45-rough coats over metals up to 0.08
 // too bright at grazing, docs/NOTES.md). A base of roughness 0.9-1 blends into the
@@ -486,14 +490,14 @@ void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geom
     fresnel_mirror_out = (length(normal_input) > 1e-06) ? lama_fresnel_dielectric(cos_m, e) : fresnel_o;
 }
 
-// The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
-// roughness with the top's scattering added (alpha^2 + alpha_floor^2, base_floor = base_situation's
-// scatter_floor: the floor Rough Coating raises the base's drawn roughness to, in Smooth Coating too; a diffuse
-// base is fully rough), blended toward 1
-// by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
-// further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
-// the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
-// mirror_view's.
+// The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's roughness with
+// the top's scattering added (alpha^2 + alpha_floor^2, base_floor = base_situation's scatter_floor: the floor Rough
+// Coating raises the base's drawn roughness to, in Smooth Coating too; a diffuse base is fully rough), blended
+// toward 1 by coverage so that topMix = 0 gives exactly the base; the share of that light that leaves only after
+// further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it); and what
+// leaves of the light the base sends beyond the escape cone, over the weight (beyond_tint: coating_weight's
+// third output, blended with 1 by coverage as the weight is; 1 in a lossless stack), both of which the layer
+// hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror: mirror_view's.
 void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out, output color beyond_tint_out)
 {
     float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
@@ -631,11 +635,11 @@ color lama_drawn_fresnel(float cos_o, float view_eta, float alpha, color n, colo
 // stands for (refraction_roughness inverted; both coating modes hand their base that floor, scatter_floor, whether
 // or not they draw it rougher). 0 over a base as dense as the coat or denser, without a coat and under a smooth
 // one.
-float lama_tir_share(float cos_o, float view_eta, float ior_ratio, float roughness_floor)
+float lama_tir_share(float cos_o, float view_eta, float ior_ratio, float scatter_floor)
 {
     float e = max(view_eta, 1.0);
     float n_b = max(ior_ratio, 0.0) * e;
-    float a = (1.202 * clamp(roughness_floor / max(min(sqrt(max((e - 1.0) * 0.7071067811865476, 0.0)), 1.0), 0.001), 0.0, 1.0)) * clamp(roughness_floor / max(min(sqrt(max((e - 1.0) * 0.7071067811865476, 0.0)), 1.0), 0.001), 0.0, 1.0);
+    float a = (1.202 * clamp(scatter_floor / max(min(sqrt(max((e - 1.0) * 0.7071067811865476, 0.0)), 1.0), 0.001), 0.0, 1.0)) * clamp(scatter_floor / max(min(sqrt(max((e - 1.0) * 0.7071067811865476, 0.0)), 1.0), 0.001), 0.0, 1.0);
     float a2 = a * a;
     float c = clamp(cos_o, 0.0, 1.0);
     float S = sqrt((1.0 - c) * (1.0 + c));

@@ -359,7 +359,9 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     + tau (1 - P + D) trapped; together
         light = first + later = y / (1 - E tau^2 (P - T1 - D)),
     of which later / light = (tau (1 - P + D) trapped + E tau^2 (P - T1 - D) first) / y leaves later: the series in
-    two divisions, where adding its parts takes twice the nodes. With a smooth coat D = 0 and alpha_top = 0."""
+    two divisions, where adding its parts takes twice the nodes. With a smooth coat D = 0 and alpha_top = 0.
+    beyond = tau trapped: what leaves of a unit of light the base sends beyond the cone (a glass's total reflection
+    under a rough denser coat, tir_share)."""
     E = o.let("E", o.clamp(albedo, 0.0, 1.0))
     P = o.let("P", inside)
     T1 = o.let("T1", direct)
@@ -404,6 +406,8 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
       diffuse base: the view ray crosses once, light is exchanged over the whole hemisphere
                    inside: tau e_out / (1 - E' r_in), E' = trapped_albedo (most of r_in is total
                    internal reflection, which meets the base beyond the escape cone).
+    beyond: what leaves of a unit of light the base sends beyond the escape cone (glossy_bounces' third part; the
+    diffuse exchange's where the base blends into it).
     tau: the absorption along the refracted view ray (rough_refracted_cos: through a rough coat it runs further
     from the normal; the smooth refraction's path left the walk's absorbing 0.45-rough coats over metals up to 0.08
     too bright at grazing, docs/NOTES.md). A base of roughness 0.9-1 blends into the
@@ -581,14 +585,14 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
                 top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
                 thickness: FLOAT, base_roughness: FLOAT, base_floor: FLOAT, base_is_diffuse: FLOAT, base_albedo: COLOR,
                 trapped_albedo: COLOR, top_roughness: FLOAT) -> (COLOR, COLOR, COLOR):
-    """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's
-    roughness with the top's scattering added (alpha^2 + alpha_floor^2, base_floor = base_situation's
-    scatter_floor: the floor Rough Coating raises the base's drawn roughness to, in Smooth Coating too; a diffuse
-    base is fully rough), blended toward 1
-    by coverage so that topMix = 0 gives exactly the base; and the share of that light that leaves only after
-    further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it), which
-    the layer hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror:
-    mirror_view's."""
+    """The colour a layer puts on its base (1 in Fresnel Blend): the coating weight at the base's roughness with
+    the top's scattering added (alpha^2 + alpha_floor^2, base_floor = base_situation's scatter_floor: the floor Rough
+    Coating raises the base's drawn roughness to, in Smooth Coating too; a diffuse base is fully rough), blended
+    toward 1 by coverage so that topMix = 0 gives exactly the base; the share of that light that leaves only after
+    further bounces on the base (coating_weight's share, of the covered part; 0 where nothing covers it); and what
+    leaves of the light the base sends beyond the escape cone, over the weight (beyond_tint: coating_weight's
+    third output, blended with 1 by coverage as the weight is; 1 in a lossless stack), both of which the layer
+    hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror: mirror_view's."""
     # the top's scattering (the floor) and the base's own slopes add as variances: a rough base under a rough coat
     # traps more than either alone (the drawn lobe keeps Lama's clamp, seen_alpha); a diffuse base is fully rough
     # (alpha = roughness^2 without alpha()'s floor, so that a mirror under a smooth coat stays one). base_floor is
@@ -765,7 +769,7 @@ TIR_SHARE_ALPHA = 1.202
 
 
 @formula
-def tir_share(o, cos_o: FLOAT, view_eta: FLOAT, ior_ratio: FLOAT, roughness_floor: FLOAT) -> FLOAT:
+def tir_share(o, cos_o: FLOAT, view_eta: FLOAT, ior_ratio: FLOAT, scatter_floor: FLOAT) -> FLOAT:
     """Of the light a rough coat (relative IOR view_eta to the medium above it) refracts from a view at cos_o onto a
     base of IOR ior_ratio times the coat's (below 1: a glass under a denser coat), the share that meets the base
     beyond its critical angle and is totally reflected. A facet tilted toward the view by t refracts the light to
@@ -779,7 +783,7 @@ def tir_share(o, cos_o: FLOAT, view_eta: FLOAT, ior_ratio: FLOAT, roughness_floo
     one."""
     e = o.let("e", o.max(view_eta, 1.0))
     n_b = o.let("n_b", o.max(ior_ratio, 0.0) * e)
-    r = o.clamp(roughness_floor / o.max(_floor_ratio(o, e), 1e-3), 0.0, 1.0)
+    r = o.clamp(scatter_floor / o.max(_floor_ratio(o, e), 1e-3), 0.0, 1.0)
     a = o.let("a", TIR_SHARE_ALPHA * r * r)
     a2 = o.let("a2", a * a)
     c = o.let("c", o.clamp(cos_o, 0.0, 1.0))
