@@ -12,12 +12,16 @@ cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Ble
 |error| over slabs x 6 views x RGB):
 
     backend mode            all              views 0-75       coats of roughness 0
-    osl     ROUGH_COATING   0.0110 / 0.0945  0.0086 / 0.0527  0.0007 / 0.0071
-    osl     SMOOTH_COATING  0.0157 / 0.1012  0.0141 / 0.1012  0.0007 / 0.0071
-    native  ROUGH_COATING   0.0129 / 0.0859  0.0096 / 0.0399  0.0011 / 0.0043
-    native  SMOOTH_COATING  0.0180 / 0.0897  0.0159 / 0.0897  0.0011 / 0.0043
+    osl     ROUGH_COATING   0.0083 / 0.0769  0.0070 / 0.0527  0.0007 / 0.0071
+    osl     SMOOTH_COATING  0.0079 / 0.0758  0.0066 / 0.0527  0.0007 / 0.0071
+    native  ROUGH_COATING   0.0109 / 0.0844  0.0079 / 0.0583  0.0011 / 0.0043
+    native  SMOOTH_COATING  0.0102 / 0.0848  0.0074 / 0.0411  0.0011 / 0.0043
 
-(with a glass base's total reflection of what a rough coat refracts beyond its critical angle, tir_share; before it,
+(with a glass's totally reflected light leaving as trapped light, beyond_tint; the native top's albedo fitted to
+the walk, TOP_ALBEDO_FIT; and Smooth Coating weighting its base as Rough Coating does, scatter_floor. Before them,
+at 4f440b0: OSL Rough 0.0110 / 0.0945, Smooth 0.0157 / 0.1012, native Rough 0.0129 / 0.0859 (0.0096 / 0.0399 at
+0-75), Smooth 0.0180 / 0.0897. With a glass base's total reflection of what a rough coat refracts beyond its
+critical angle, tir_share; before it,
 at fa29e48, OSL Rough 0.0119 / 0.1022. With the rough coat's absorption path, its totally reflected light and the
 trapped light's escape through it: docs/NOTES.md. Before them, at 1fe3d87: OSL Rough 0.0167 / 0.1108, Smooth
 0.0195 / 0.1680, native Rough 0.0187 / 0.1144, Smooth 0.0233 / 0.1684.
@@ -79,18 +83,21 @@ SUBSET = (
 # Measured on SUBSET (module docstring): (mean |error|, max |error|) per (backend, mode), over all of the
 # backend's slabs and views, and over the parts the docstring names. The test allows 10 % or 0.002 more,
 # whichever is larger (renders are deterministic for a seed; the margin is for other Blender builds).
-# Lower the numbers when the physics improves.
+# Lower the numbers when the physics improves. (Native Rough Coating's max at 0-75 deg rose 0.0399 -> 0.0583 when
+# the native top's albedo was fitted to the walk, formulas.TOP_ALBEDO_FIT: metals under 0.6-rough tinted coats at
+# 65-75 deg, where the top's too-dark reflection had offset a too-bright base, as in the OSL implementation; its
+# mean fell, 0.0096 -> 0.0079.)
 MEASURED = {
-    ("osl", "ROUGH_COATING"): (0.0110, 0.0945),
-    ("osl", "SMOOTH_COATING"): (0.0157, 0.1012),
-    ("native", "ROUGH_COATING"): (0.0129, 0.0859),
-    ("native", "SMOOTH_COATING"): (0.0180, 0.0897),
+    ("osl", "ROUGH_COATING"): (0.0083, 0.0769),
+    ("osl", "SMOOTH_COATING"): (0.0079, 0.0758),
+    ("native", "ROUGH_COATING"): (0.0109, 0.0844),
+    ("native", "SMOOTH_COATING"): (0.0102, 0.0848),
 }
 MEASURED_0_75 = {
-    ("osl", "ROUGH_COATING"): (0.0086, 0.0527),
-    ("osl", "SMOOTH_COATING"): (0.0141, 0.1012),
-    ("native", "ROUGH_COATING"): (0.0096, 0.0399),
-    ("native", "SMOOTH_COATING"): (0.0159, 0.0897),
+    ("osl", "ROUGH_COATING"): (0.0070, 0.0527),
+    ("osl", "SMOOTH_COATING"): (0.0066, 0.0527),
+    ("native", "ROUGH_COATING"): (0.0079, 0.0583),
+    ("native", "SMOOTH_COATING"): (0.0074, 0.0411),
 }
 # Coats of roughness 0 (both modes are the same there): within the targets on this subset (not on
 # the full grid: max 0.084, rough copper and gold under smooth coats at 65-85 deg).
