@@ -105,7 +105,8 @@ float lama_refracted_cos(float cos_o, float eta)
 float lama_rough_refracted_cos(float cos_o, float eta, float roughness)
 {
     float c = clamp(cos_o, 0.0001, 1.0);
-    float a = clamp(roughness, 0.0, 1.0) * clamp(roughness, 0.0, 1.0);
+    float r = clamp(roughness, 0.0, 1.0);
+    float a = r * r;
     return (eta > 1.0001) ? 1.0 / ((1.0 / lama_refracted_cos(c, eta)) + (((0.5694 * a) * (1.0 - (c * c))) / ((0.4201 * a) + c))) : c;
 }
 
@@ -260,8 +261,9 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
     float w_m = 1.0 + cos_m_18;
     float t_perp = 1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))));
     float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_17 / sqrt((sin_m_17 * sin_m_17) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_19) / ((1.0 - cos_p_19) + (sa2 * (1.0 + cos_p_19)))));
+    float T1 = ((eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - lama_fresnel_average(eta), through, (eta > 1.0001) ? pow(q, 2.1373) : 1.0);
     inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0;
-    direct_out = ((eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - lama_fresnel_average(eta), through, (eta > 1.0001) ? pow(q, 2.1373) : 1.0);
+    direct_out = T1;
 }
 
 // The light a glossy base (this albedo E and roughness) sends out through a coat of relative IOR eta, per unit
@@ -352,22 +354,23 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     float cos_p_27;
     float sin_p_28;
     lama_view_in_coat(cos_mirror, e, c2_23, st_24, sin_m_25, cos_m_26, cos_p_27, sin_p_28);
-    float a = lama_alpha(r_b);
-    float sa2 = (0.99221521 * a) * a;
-    float w_m = 1.0 + cos_m_26;
-    float t_perp = 1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))));
-    float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_27) / ((1.0 - cos_p_27) + (sa2 * (1.0 + cos_p_27)))));
     float e_2 = max(e, 1.0001);
     float e2m1 = (e_2 - 1.0) * (e_2 + 1.0);
     float r = clamp(top_roughness, 0.0, 1.0);
-    float a_2 = r * r;
-    float a2 = max(a_2 * a_2, 1e-12);
+    float a = r * r;
+    float a2 = max(a * a, 1e-12);
     float smooth = 1.0 - clamp(F, 0.0, 1.0);
-    float through = ((e > 1.0001) * (a_2 > 0.0)) ? (((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((a2 * cos_m_26) * cos_m_26))) + (sin_p_28 / sqrt((sin_p_28 * sin_p_28) + ((a2 * max(cos_p_27, 0.0)) * max(cos_p_27, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_23) / (((1.0 - a2) * c2_23) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(e_2)) * a_2) / (a_2 + 0.013)) : smooth;
+    float through = ((e > 1.0001) * (a > 0.0)) ? (((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((a2 * cos_m_26) * cos_m_26))) + (sin_p_28 / sqrt((sin_p_28 * sin_p_28) + ((a2 * max(cos_p_27, 0.0)) * max(cos_p_27, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_23) / (((1.0 - a2) * c2_23) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(e_2)) * a) / (a + 0.013)) : smooth;
     float f_avg = lama_fresnel_average(e);
-    float T1 = ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - f_avg, through, (e > 1.0001) ? pow(q, 2.1373) : 1.0);
-    float tir = (((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * ((e > 1.0001) ? pow(q, 2.1373) : 1.0)) * max((1.0 - F) - through, 0.0);
-    float a_top = clamp(top_roughness, 0.0, 1.0) * clamp(top_roughness, 0.0, 1.0);
+    float a_2 = lama_alpha(r_b);
+    float sa2 = (0.99221521 * a_2) * a_2;
+    float w_m = 1.0 + cos_m_26;
+    float t_perp = 1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))));
+    float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_27) / ((1.0 - cos_p_27) + (sa2 * (1.0 + cos_p_27)))));
+    float T1 = ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - f_avg, through, (e > 1.0001) ? pow(q, 2.1373) : 1.0);
+    float tir = (((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * ((e > 1.0001) ? pow(q, 2.1373) : 1.0)) * max((1.0 - F) - through, 0.0);
+    float r_2 = clamp(top_roughness, 0.0, 1.0);
+    float a_top = r_2 * r_2;
     color Et = clamp(trapped_albedo, 0.0, 1.0);
     float mu_cw = lama_critical_cos(e);
     float mw0 = mu_cw * 0.21132486540518708;
@@ -377,13 +380,13 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     color light_29;
     color later_30;
     color beyond_31;
-    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, r_b, e, a_top, light_29, later_30, beyond_31);
+    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, r_b, e, a_top, light_29, later_30, beyond_31);
     color w_diffuse = (tau * e_out_21) / max(1.0 - (Et * r_in_22), 1e-06);
     float e_clear = (1.0 - f_avg) / (e * e);
     color light_32;
     color later_33;
     color beyond_34;
-    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top, light_32, later_33, beyond_34);
+    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top, light_32, later_33, beyond_34);
     float blend = clamp((r_b - 0.9) * 10.0, 0.0, 1.0);
     weight_out = mix(light_29, w_diffuse, blend);
     share_out = later_33;

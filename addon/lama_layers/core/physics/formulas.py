@@ -36,6 +36,13 @@ def alpha(o, roughness: FLOAT) -> FLOAT:
     return o.max(r * r, 1e-6)
 
 
+def _bare_alpha(o, roughness):
+    """roughness^2 without alpha()'s floor: exactly 0 for a smooth surface, where a formula takes its smooth
+    limit (selected on it, or because its terms in alpha vanish)."""
+    r = o.let("r", o.clamp(roughness, 0.0, 1.0))
+    return r * r
+
+
 @formula
 def ior_from_reflectivity(o, f0: FLOAT) -> FLOAT:
     """IOR of a dielectric whose normal-incidence reflectance is f0 (the Artistic Fresnel mode)."""
@@ -137,7 +144,7 @@ def rough_refracted_cos(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     through the layer is no closer to it: docs/NOTES.md.)"""
     c1, c2 = ROUGH_PATH_FIT
     c = o.let("c", o.clamp(cos_o, 1e-4, 1.0))
-    a = o.let("a", o.clamp(roughness, 0.0, 1.0) * o.clamp(roughness, 0.0, 1.0))  # alpha, without alpha()'s floor
+    a = o.let("a", _bare_alpha(o, roughness))
     extra = (c1 * a) * (1.0 - c * c) / o.fma(c2, a, c)
     rough = 1.0 / (1.0 / refracted_cos(o, c, eta) + extra)
     return o.select(o.gt(eta, 1.0 + ETA_EPS), rough, c)  # no interface: the ray runs straight
@@ -307,8 +314,7 @@ def _rough_escape(o, view, fresnel_o, eta, roughness):
     c2, _st, sin_m, cos_m, cos_p, sin_p = view
     e = o.let("e", o.max(eta, 1.0 + ETA_EPS))
     e2m1 = o.let("e2m1", (e - 1.0) * (e + 1.0))
-    r = o.let("r", o.clamp(roughness, 0.0, 1.0))
-    a = o.let("a", r * r)  # not alpha()'s floor: exactly 1 - F when smooth (selected below) ...
+    a = o.let("a", _bare_alpha(o, roughness))  # exactly 1 - F when smooth (selected below) ...
     a2 = o.let("a2", o.max(a * a, 1e-12))  # ... so a floor keeps the denominators (cos_m, sin_p > 0) from 0 here
     g_minus = sin_m / o.sqrt(sin_m * sin_m + a2 * cos_m * cos_m)
     cos_p = o.max(cos_p, 0.0)  # beyond 90 degrees g is 1
@@ -328,12 +334,15 @@ def cone_escape(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT, through: FLOAT) -
     cos_o outside: the share P inside the escape cone and the share T1 = P (T x + (1 - F_avg)(1 - x)) that
     leaves at once (escape_in_cone's P and x, the share near the mirror direction; T = through: what the coat
     lets out of it, 1 - F(cos_o, eta) when smooth, rough_escape when rough)."""
-    return _cone_escape(o, view_in_coat(o, cos_o, eta), eta, roughness, through)
+    P, _near, T1 = _cone_escape(o, view_in_coat(o, cos_o, eta), eta, roughness, through, fresnel_average(o, eta))
+    return P, T1
 
 
-def _cone_escape(o, view, eta, roughness, through):
+def _cone_escape(o, view, eta, roughness, through, f_avg):
+    """cone_escape's P and T1 from view_in_coat's view, with the share near the mirror direction (f_avg =
+    fresnel_average(eta), which coating_weight also needs)."""
     P, near = _in_cone(o, view, roughness, eta)
-    return P, P * o.mix(1.0 - fresnel_average(o, eta), through, near)
+    return P, near, o.let("T1", P * o.mix(1.0 - f_avg, through, near))
 
 
 @formula(outputs=("light", "later", "beyond"))
@@ -427,13 +436,12 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     # escape cone around the coat's
     F = o.let("F", o.clamp(fresnel_mirror, 0.0, 1.0))
     view = view_in_coat(o, cos_mirror, e)  # for both escapes: the lobe's from the cone, the coat's own
-    P, near = _in_cone(o, view, r_b, e)
     through = o.let("through", _rough_escape(o, view, F, e, top_roughness))
     f_avg = o.let("f_avg", fresnel_average(o, e))
-    T1 = o.let("T1", P * o.mix(1.0 - f_avg, through, near))
+    P, near, T1 = _cone_escape(o, view, e, r_b, through, f_avg)
     # what a rough coat's facets totally reflect of what a smooth one would let out: beyond the cone, trapped
     tir = o.let("tir", P * near * o.max(1.0 - F - through, 0.0))
-    a_top = o.let("a_top", o.clamp(top_roughness, 0.0, 1.0) * o.clamp(top_roughness, 0.0, 1.0))
+    a_top = o.let("a_top", _bare_alpha(o, top_roughness))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
     # the trapped light runs beyond the cone (mu < mu_c): its round trip's absorption averaged there, cosine-weighted
     # (2-point Gauss-Legendre; r_in, the hemisphere's, kept the most oblique light's absorption from it)
@@ -998,8 +1006,7 @@ def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     degrees, 0.061 at most (the hand-made form before, F(c + (1 - c) alpha) / (1 + 1.5 alpha^2): 0.0123, too dark
     by 0.02-0.03 at 65-75 degrees under roughness 0.3-0.6); exactly the smooth Fresnel at roughness 0."""
     u1, p1, u2, p2, v1, q = TOP_ALBEDO_FIT
-    r = o.let("r", o.clamp(roughness, 0.0, 1.0))
-    a = o.let("a", r * r)  # alpha without alpha()'s floor: 0 at roughness 0, where u = 0 and the divisor 1
+    a = o.let("a", _bare_alpha(o, roughness))  # 0 at roughness 0, where u = 0 and the divisor 1
     u = o.let("u", u1 * o.pow(a, p1) / (1.0 + u2 * o.pow(a, p2)))
     c = o.clamp(cos_o, 0.0, 1.0)
     return fresnel_dielectric(o, c + (1.0 - c) * u, eta) / (1.0 + v1 * o.pow(a, q))  # in [0, 1]: F is, u, a >= 0
