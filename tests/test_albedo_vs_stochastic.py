@@ -12,13 +12,16 @@ cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Ble
 |error| over slabs x 6 views x RGB):
 
     backend mode            all              views 0-75       coats of roughness 0
-    osl     ROUGH_COATING   0.0083 / 0.0769  0.0070 / 0.0527  0.0007 / 0.0071
-    osl     SMOOTH_COATING  0.0079 / 0.0758  0.0066 / 0.0527  0.0007 / 0.0071
-    native  ROUGH_COATING   0.0109 / 0.0844  0.0079 / 0.0583  0.0011 / 0.0043
-    native  SMOOTH_COATING  0.0102 / 0.0848  0.0074 / 0.0411  0.0011 / 0.0043
+    osl     ROUGH_COATING   0.0070 / 0.0685  0.0064 / 0.0440  0.0007 / 0.0071
+    osl     SMOOTH_COATING  0.0067 / 0.0670  0.0060 / 0.0440  0.0007 / 0.0071
+    native  ROUGH_COATING   0.0091 / 0.0757  0.0073 / 0.0520  0.0011 / 0.0043
+    native  SMOOTH_COATING  0.0084 / 0.0765  0.0068 / 0.0359  0.0011 / 0.0043
 
-(with a glass's totally reflected light leaving as trapped light, beyond_tint; the native top's albedo fitted to
-the walk, TOP_ALBEDO_FIT; and Smooth Coating weighting its base as Rough Coating does, scatter_floor. Before them,
+(with the light a rough top lets in at grazing leaving as trapped light, forward_share. Before it, at c688fbf: OSL
+Rough 0.0083 / 0.0769 (0.0070 / 0.0527 at 0-75), Smooth 0.0079 / 0.0758, native Rough 0.0109 / 0.0844 (0.0079 /
+0.0583), Smooth 0.0102 / 0.0848. With a glass's totally reflected light leaving as trapped light, beyond_tint;
+the native top's albedo fitted to the walk, TOP_ALBEDO_FIT; and Smooth Coating weighting its base as Rough Coating
+does, scatter_floor. Before them,
 at 4f440b0: OSL Rough 0.0110 / 0.0945, Smooth 0.0157 / 0.1012, native Rough 0.0129 / 0.0859 (0.0096 / 0.0399 at
 0-75), Smooth 0.0180 / 0.0897. With a glass base's total reflection of what a rough coat refracts beyond its
 critical angle, tir_share; before it,
@@ -88,16 +91,16 @@ SUBSET = (
 # 65-75 deg, where the top's too-dark reflection had offset a too-bright base, as in the OSL implementation; its
 # mean fell, 0.0096 -> 0.0079.)
 MEASURED = {
-    ("osl", "ROUGH_COATING"): (0.0083, 0.0769),
-    ("osl", "SMOOTH_COATING"): (0.0079, 0.0758),
-    ("native", "ROUGH_COATING"): (0.0109, 0.0844),
-    ("native", "SMOOTH_COATING"): (0.0102, 0.0848),
+    ("osl", "ROUGH_COATING"): (0.0070, 0.0685),
+    ("osl", "SMOOTH_COATING"): (0.0067, 0.0670),
+    ("native", "ROUGH_COATING"): (0.0091, 0.0757),
+    ("native", "SMOOTH_COATING"): (0.0084, 0.0765),
 }
 MEASURED_0_75 = {
-    ("osl", "ROUGH_COATING"): (0.0070, 0.0527),
-    ("osl", "SMOOTH_COATING"): (0.0066, 0.0527),
-    ("native", "ROUGH_COATING"): (0.0079, 0.0583),
-    ("native", "SMOOTH_COATING"): (0.0074, 0.0411),
+    ("osl", "ROUGH_COATING"): (0.0064, 0.0440),
+    ("osl", "SMOOTH_COATING"): (0.0060, 0.0440),
+    ("native", "ROUGH_COATING"): (0.0073, 0.0520),
+    ("native", "SMOOTH_COATING"): (0.0068, 0.0359),
 }
 # Coats of roughness 0 (both modes are the same there): within the targets on this subset (not on
 # the full grid: max 0.084, rough copper and gold under smooth coats at 65-85 deg).

@@ -16,13 +16,14 @@ pytestmark = pytest.mark.unit
 
 def test_01_the_chain_holds_its_level():
     """Measured on the reference table's metals under smooth coats (24 slabs x 6 views x RGB): mean |error|
-    0.0044, 0.0043 at 0-75 degrees, max 0.039, within 0.004 at every view on average (the previous escape model:
-    0.0110, 0.0096 and 0.090, 0.005-0.011 too bright at 30-75 degrees). The test allows 10 % more."""
+    0.0031, 0.0028 at 0-75 degrees, max 0.040, within 0.004 at every view on average (when this test was written
+    0.0044, 0.0043 and 0.039; the escape model before that 0.0110, 0.0096 and 0.090, 0.005-0.011 too bright at
+    30-75 degrees). The test allows 10 % more."""
     table = S.reference_table()
     e = EC.errors(table)
     assert e.shape == (24, 6, 3) and np.isfinite(e).all()
     mean, mean_0_75, worst = EC.summary(e)
-    assert mean <= 1.1 * 0.0044 and mean_0_75 <= 1.1 * 0.0043 and worst <= 1.1 * 0.039, (mean, mean_0_75, worst)
+    assert mean <= 1.1 * 0.0031 and mean_0_75 <= 1.1 * 0.0028 and worst <= 1.1 * 0.040, (mean, mean_0_75, worst)
     assert np.all(np.abs(e.mean(axis=(0, 2))) < 0.006), "no view is biased"
 
 
@@ -98,3 +99,38 @@ def test_05_the_split_walk_adds_up_and_leaves_like_the_table():
     np.testing.assert_allclose(t1_walk, t1_table, rtol=0, atol=0.012)
     with pytest.raises(ValueError, match="roughness >= 0.2"):
         EC.split_walk(10, (("gold", 1.5, 0.1),), (1.0,))
+
+
+def test_06_stored_rough_grid_is_todays():
+    """The walk of ROUGH_CASES is deterministic (a seed per point): three stored cases, recomputed, are the stored
+    ones."""
+    stored = EC.rough_grid()
+    assert stored.shape == (len(EC.ROUGH_CASES), len(EC.ROUGH_COS), 3)
+    picks = [0, 201, len(EC.ROUGH_CASES) - 1]
+    np.testing.assert_allclose(EC.rough_walk([EC.ROUGH_CASES[i] for i in picks]), stored[picks], rtol=1e-9,
+                               atol=1e-12, err_msg="rerun python -m lama_lab.escape_chain rough-grid")
+
+
+def test_07_the_forward_light_leaves_as_trapped_light():
+    """Metals under rough coats through the chain (the top's reflection top_albedo), on the stored grid (432 slabs,
+    what FORWARD_SPREAD and FORWARD_ETA were chosen on with the table) and on the reference table's metals under
+    0.3- and 0.6-rough coats (48 slabs). Measured: grid mean |error| 0.0107, max 0.090; table 0.0133, max 0.076 --
+    without the forward share (its exponent made huge) 0.0120 / 0.113 and 0.0152 / 0.102. The exponent is flat
+    between 1 and 3 (grid 0.0105-0.0109, table 0.0131-0.0135): the shipped one within 3 % of either end on both."""
+    from lama_lab import escape
+
+    table = S.reference_table()
+
+    def means(spread=None):
+        with escape.patched(FORWARD_SPREAD=spread):
+            return (EC.summary(EC.rough_grid_errors()), EC.summary(EC.errors(table, rough=True)))
+
+    (grid, _, grid_max), (tab, _, tab_max) = means()
+    assert grid <= 1.05 * 0.0107 and grid_max <= 0.1 and tab <= 1.05 * 0.0133 and tab_max <= 0.08, (grid, tab)
+    (grid_off, _, _), (tab_off, _, _) = means(1e9)
+    assert grid_off > grid + 0.001 and tab_off > tab + 0.001, (grid_off, grid, tab_off, tab)
+    for spread in (1.0, 3.0):
+        (g, _, _), (t, _, _) = means(spread)
+        assert grid <= 1.03 * g and tab <= 1.03 * t, (spread, g, grid, t, tab)
+    smooth = EC.errors(table)
+    assert EC.summary(smooth)[0] <= 0.0035, "a smooth coat lets in no forward light: its level is the one above"

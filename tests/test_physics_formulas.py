@@ -156,6 +156,51 @@ def test_13b_the_weight_adds_the_floor_to_the_base_slopes():
                                       ref.base_weight("ROUGH_COATING", cos, base_roughness=r, **coat))
 
 
+def test_13c_a_rough_top_sends_its_extra_light_beyond_the_cone():
+    """forward_share: the share of what a rough top lets in beyond what a smooth one would, because its facets face
+    the view more squarely: 0 for a smooth top, without an interface and at normal view, within [0, 1], rising
+    toward grazing; in the weight that light leaves as the trapped light does (coating_weight's mix toward its
+    third output), so a rough coat over a metal weighs it less toward grazing than the same weight without it,
+    never more, and a smooth coat exactly as before (no forward light)."""
+    cos = np.linspace(0.0, 1.0, 51)
+    eta = np.full(cos.shape, 1.5)
+
+    def share(e, r):
+        f = evaluate(F.fresnel_dielectric, cos_i=cos, eta=np.full(cos.shape, e))
+        return evaluate(F.forward_share, fresnel_o=f, eta=np.full(cos.shape, e), roughness=np.full(cos.shape, r))
+
+    np.testing.assert_array_equal(share(1.5, 0.0), 0.0)
+    np.testing.assert_array_equal(share(1.0, 0.5), 0.0)
+    for e in (1.1, 1.5, 3.0):
+        for r in (0.1, 0.3, 0.6, 1.0):
+            s = share(e, r)
+            assert np.all((s >= 0.0) & (s <= 1.0)) and s[-1] < 1e-12, (e, r, s[-1])
+    s = share(1.5, 0.3)
+    assert s[cos <= 0.1].min() > 0.1 and np.all(np.diff(s[cos >= 0.05]) <= 1e-9), "rises toward grazing"
+    assert share(1.5, 1.0).max() == 0.0, "the roughest coat spreads it all back: (1 - alpha)^n = 0"
+    fresnel = evaluate(F.fresnel_dielectric, cos_i=cos, eta=eta)
+    gold = (0.9, 0.7, 0.4)
+
+    def weight(top_roughness):
+        return evaluate(F.coating_weight, cos_o=cos, fresnel_o=fresnel, cos_mirror=cos, fresnel_mirror=fresnel,
+                        eta=1.5, absorption_color=(1, 1, 1), absorption_radius=1.0, thickness=0.0, base_roughness=0.2,
+                        base_albedo=gold, trapped_albedo=gold, top_roughness=top_roughness)
+
+    from lama_lab import escape
+
+    with_it, _share, beyond = weight(0.3)
+    with escape.patched(FORWARD_SPREAD=1e9):
+        without, _, _ = weight(0.3)
+    grazing = cos <= 0.1
+    assert np.all(with_it[grazing] < without[grazing] - 1e-3), "the forward light is partly lost to the metal"
+    np.testing.assert_allclose(with_it[s < 1e-12], without[s < 1e-12], rtol=1e-12)
+    # what leaves of the light beyond the cone is less than what leaves of the rest: the mix only darkens
+    assert np.all(with_it <= without + 1e-12) and np.all(beyond <= 1.0 + 1e-12)
+    smooth = weight(0.0)
+    with escape.patched(FORWARD_SPREAD=1e9):
+        np.testing.assert_array_equal(weight(0.0)[0], smooth[0])
+
+
 def test_14_absorption_volume_leaves_the_colour_after_one_radius():
     colour, density = evaluate(F.absorption_volume, absorption_color=(0.5, 0.25, 0.8), absorption_radius=2.0)
     sigma = density * (1.0 - colour)  # Cycles: sigma_a = density (1 - color)

@@ -19,6 +19,8 @@ and that the shipped ESCAPE_TRAP is the fit.
         against the walk split by base visits, on METALS of roughness >= 0.2: about 10 min at 3000 paths)
 """
 
+from pathlib import Path
+
 import numpy as np
 
 from lama_layers.core import presets
@@ -32,14 +34,16 @@ from . import stochastic as S
 GOLD = presets.conductor("gold")
 
 
-def slabs(table):
-    """Indices of the table's metals under one smooth coat."""
+def slabs(table, rough=False):
+    """Indices of the table's metals under one smooth coat (rough: under one rough coat)."""
     return [i for i, s in enumerate(table.slabs)
-            if len(s.coats) == 1 and isinstance(s.base, S.Conductor) and s.coats[0].roughness == 0.0]
+            if len(s.coats) == 1 and isinstance(s.base, S.Conductor) and (s.coats[0].roughness > 0.0) == rough]
 
 
 def albedo(slab, cos_o):
-    """Rough Coating's directional albedo of ``slab`` (a metal under one smooth coat) at cos_o (M,): (M, 3)."""
+    """Rough Coating's directional albedo of ``slab`` (a metal under one coat) at cos_o (M,): (M, 3). Under a rough
+    coat the top's reflection is top_albedo (the native top's fit to the walk, 0.006 off on average), which is the
+    smooth Fresnel exactly under a smooth one."""
     coat, base = slab.coats[0], slab.base
     eta = coat.ior
     n, k = np.array(base.n), np.array(base.k)
@@ -47,18 +51,20 @@ def albedo(slab, cos_o):
     E, Et = R.conductor_albedos_under(n, k, eta)
     own = evaluate(F.multiscatter_fresnel, fresnel=f0, alpha=evaluate(F.alpha, roughness=base.roughness))
     mu = np.asarray(cos_o, float)
-    top = evaluate(F.fresnel_dielectric, cos_i=mu, eta=np.full(mu.shape, eta))[..., None]
+    top = evaluate(F.top_albedo, cos_o=mu, eta=np.full(mu.shape, eta),
+                   roughness=np.full(mu.shape, coat.roughness))[..., None]
     mu_t = evaluate(F.refracted_cos, cos_o=mu, eta=np.full(mu.shape, eta))
     fb = evaluate(F.fresnel_conductor, cos_i=mu_t, n=n / eta, k=k / eta)
     w = R.base_weight("ROUGH_COATING", mu, top_ior=eta, absorption_color=coat.absorption_color,
                       absorption_radius=coat.absorption_radius, top_thickness=coat.thickness,
-                      base_roughness=base.roughness, base_albedo=E, trapped_albedo=Et, top_roughness=0.0)
+                      base_roughness=base.roughness, base_albedo=E, trapped_albedo=Et, top_roughness=coat.roughness)
     return top + (1.0 - top) * fb * own * w
 
 
-def errors(table):
-    """Rough Coating minus the reference table's walk, (slabs, views, RGB), for its metals under smooth coats."""
-    return np.array([albedo(table.slabs[i], table.cos_o) - table.mean[i] for i in slabs(table)])
+def errors(table, rough=False):
+    """Rough Coating minus the reference table's walk, (slabs, views, RGB), for its metals under smooth coats
+    (rough: under rough coats)."""
+    return np.array([albedo(table.slabs[i], table.cos_o) - table.mean[i] for i in slabs(table, rough)])
 
 
 # The metals ESCAPE_TRAP is fitted on: gold and copper of roughness 0.1-0.7 under smooth clear coats of IOR 1.5-3,
@@ -144,6 +150,59 @@ def split_walk(paths=3000, cases=None, cos_o=METAL_COS):
     return tuple(out)
 
 
+# The metals under rough coats the rough coat's terms are judged on through the chain (FORWARD_SPREAD chosen,
+# rough_refracted_cos and the trapped light's rough escape judged, docs/NOTES.md): gold, copper and silver of
+# roughness 0-0.45 under one coat of IOR 1.3 / 1.8 / 2.5 and roughness 0 / 0.2 / 0.45 / 0.7, clear or with one of two
+# absorptions, at the reference table's views; walked by stochastic.albedo_grid (a seed per point), stored in
+# ROUGH_GRID_PATH (python -m lama_lab.escape_chain rough-grid writes it: about 4 min on 2 cores).
+ROUGH_ABSORPTIONS = {"clear": ((1.0, 1.0, 1.0), 1.0, 0.0), "blue": ((0.6, 0.7, 0.9), 1.0, 0.4),
+                     "red": ((0.9, 0.45, 0.3), 1.0, 0.7)}
+ROUGH_CASES = tuple((metal, r_base, eta, r_coat, absorption) for metal in ("gold", "copper", "silver")
+                    for r_base in (0.0, 0.15, 0.3, 0.45) for eta in (1.3, 1.8, 2.5)
+                    for r_coat in (0.0, 0.2, 0.45, 0.7) for absorption in ROUGH_ABSORPTIONS)
+ROUGH_PATHS, ROUGH_SEED = 16384, 7
+ROUGH_COS = np.cos(np.radians(S.TABLE_VIEWS_DEG))
+ROUGH_GRID_PATH = Path(__file__).parent / "data" / "rough_metals.npz"
+
+
+def rough_slab(case):
+    """The slab of a ROUGH_CASES entry: (metal, base roughness, coat IOR, coat roughness, absorption name)."""
+    metal, r_base, eta, r_coat, absorption = case
+    color, radius, thickness = ROUGH_ABSORPTIONS[absorption]
+    return S.Slab(coats=(S.Coat(eta, r_coat, color, radius, thickness),),
+                  base=S.Conductor(*presets.conductor(metal), r_base))
+
+
+def _rough_walk_one(case):
+    return S.albedo_grid([rough_slab(case)], ROUGH_COS, paths=ROUGH_PATHS, seed=ROUGH_SEED).mean[0]
+
+
+def rough_walk(cases=ROUGH_CASES, processes=1):
+    """The walk's directional albedo of these cases at the table's views: (cases, views, RGB)."""
+    if processes > 1:
+        import multiprocessing
+
+        with multiprocessing.Pool(processes) as pool:
+            return np.array(pool.map(_rough_walk_one, cases, chunksize=4))
+    return np.array([_rough_walk_one(c) for c in cases])
+
+
+def write_rough_grid(path=ROUGH_GRID_PATH, processes=2):
+    np.savez_compressed(path, mean=rough_walk(processes=processes), paths=ROUGH_PATHS, seed=ROUGH_SEED)
+
+
+def rough_grid(path=ROUGH_GRID_PATH):
+    """The stored walk of ROUGH_CASES: (cases, views, RGB)."""
+    with np.load(path) as z:
+        return z["mean"]
+
+
+def rough_grid_errors(walk=None):
+    """The chain minus the stored walk over ROUGH_CASES: (cases, views, RGB)."""
+    walk = rough_grid() if walk is None else walk
+    return np.array([albedo(rough_slab(c), ROUGH_COS) - w for c, w in zip(ROUGH_CASES, walk, strict=True)])
+
+
 def summary(e):
     """(mean |error|, mean |error| at the first five views, max |error|) of an errors() array (for the reference
     table those are 0-75 degrees)."""
@@ -166,6 +225,9 @@ def _print_split(paths):
 if __name__ == "__main__":
     import sys
 
+    if "rough-grid" in sys.argv:
+        write_rough_grid()
+        sys.exit()
     if "--split" in sys.argv:
         _print_split(int(sys.argv[sys.argv.index("--paths") + 1]) if "--paths" in sys.argv else 3000)
         sys.exit()

@@ -308,6 +308,30 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
     beyond_out = tau * trapped;
 }
 
+// Share of the light a rough top of relative IOR eta >= 1 lets in (1 - A, A = its albedo, top_albedo) that
+// enters beyond what a smooth one would because its facets face the view more squarely: (F - F')+ / (1 - A), F' =
+// F(c + (1 - c) u) the Fresnel at top_albedo's shifted cosine (fresnel_o = F(cos_o, eta)). Toward grazing those
+// facets lean toward the view and refract the light forward, far from the normal, so that the base's reflection of
+// it lies beyond the coat's escape cone and leaves as trapped light (coating_weight); times
+// (1 - alpha)^FORWARD_SPREAD, what a rougher coat's spread leaves beyond, and by min((eta - 1) / FORWARD_ETA, 1):
+// under a coat of low IOR the cone's edge is near grazing and the forward light just beyond it, where the coat's
+// slopes let it out about as readily as from within (the trapped light's per-bounce escape does not follow that
+// edge). F' is taken with the rise from F0 scaled
+// as the shifted cosine scales Schlick's, F0 + (F - F0)(1 - u)^5: linear in F, so for a constant IOR and roughness
+// it costs a few nodes and no second Fresnel (against the exact F' the share moves by at most 0.025 at IOR 1.5,
+// 0.04 at 2.2, 0.09 at 3 and 0.16 at 1.1; through the chain either gives the same, escape_chain's rough grid
+// 0.0120 -> 0.0107). 0 for a smooth top, at IOR 1 and at normal view.
+float lama_forward_share(float fresnel_o, float eta, float roughness)
+{
+    float r = clamp(roughness, 0.0, 1.0);
+    float a = r * r;
+    float u = (1.8612 * pow(a, 1.2195)) / (1.0 + (5.5748 * pow(a, 1.7447)));
+    float s5 = pow(1.0 - u, 5.0);
+    float f0 = ((max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0)) * ((max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0));
+    float rise = fresnel_o - f0;
+    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 2.0)) * clamp((max(eta, 1.0) - 1.0) / 0.4, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8361 * pow(a, 1.8788))))) - (rise * (s5 / (1.0 + (0.8361 * pow(a, 1.8788))))), 1e-06);
+}
+
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
 // already applies (Cycles' layer(), or the native top's Fresnel mix), per unit of the light the
 // base reflects first (its albedo E is the closure's own), and the share of it that leaves only after
@@ -316,8 +340,11 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 //                leaves after further bounces (cone_escape: the share P of the lobe inside the cone and
 //                what of it leaves at once; a rough coat lets out less, rough_escape, and what its facets
 //                totally reflect, tir, joins the trapped light, which a rough coat lets out faster and whose
-//                round trips are absorbed as beyond the cone's, mu < mu_c). A mirror under a
-//                smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F). share = later / (first + later):
+//                round trips are absorbed as beyond the cone's, mu < mu_c); of the light a rough
+//                coat lets in, the share forward_share that only its facets facing the view let in
+//                is refracted beyond the cone and leaves as the trapped light does (glossy_bounces'
+//                beyond). A mirror under a smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F).
+//                share = later / (first + later):
 //                returned by the coat's Fresnel inside the cone or trapped by total internal reflection
 //                beyond it, that light has met the base's slopes more than once and leaves in a wider lobe
 //                around the same mirror direction (trapped_alpha; the conductor draws it so). The share is
@@ -381,6 +408,7 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     color later_30;
     color beyond_31;
     lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, r_b, e, a_top, light_29, later_30, beyond_31);
+    float t_fwd = lama_forward_share(fresnel_o, e, top_roughness);
     color w_diffuse = (tau * e_out_21) / max(1.0 - (Et * r_in_22), 1e-06);
     float e_clear = (1.0 - f_avg) / (e * e);
     color light_32;
@@ -388,7 +416,7 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     color beyond_34;
     lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top, light_32, later_33, beyond_34);
     float blend = clamp((r_b - 0.9) * 10.0, 0.0, 1.0);
-    weight_out = mix(light_29, w_diffuse, blend);
+    weight_out = mix(mix(light_29, beyond_31, t_fwd), w_diffuse, blend);
     share_out = later_33;
     beyond_out = mix(beyond_31, w_diffuse, blend);
 }
@@ -827,9 +855,8 @@ float lama_native_seen_alpha(float seen_alpha, color share)
 float lama_top_albedo(float cos_o, float eta, float roughness)
 {
     float r = clamp(roughness, 0.0, 1.0);
-    float a = r * r;
-    float u = (1.8612 * pow(a, 1.2195)) / (1.0 + (5.5748 * pow(a, 1.7447)));
-    return lama_fresnel_dielectric(clamp(cos_o, 0.0, 1.0) + ((1.0 - clamp(cos_o, 0.0, 1.0)) * u), eta) / (1.0 + (0.8361 * pow(a, 1.8788)));
+    float u = (1.8612 * pow(r * r, 1.2195)) / (1.0 + (5.5748 * pow(r * r, 1.7447)));
+    return lama_fresnel_dielectric(clamp(cos_o, 0.0, 1.0) + ((1.0 - clamp(cos_o, 0.0, 1.0)) * u), eta) / (1.0 + (0.8361 * pow(r * r, 1.8788)));
 }
 
 // A dielectric top as a Fresnel mix: (1 - fac) below + fac glossy(color). fac = topMix x the

@@ -404,8 +404,11 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
                    leaves after further bounces (cone_escape: the share P of the lobe inside the cone and
                    what of it leaves at once; a rough coat lets out less, rough_escape, and what its facets
                    totally reflect, tir, joins the trapped light, which a rough coat lets out faster and whose
-                   round trips are absorbed as beyond the cone's, mu < mu_c). A mirror under a
-                   smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F). share = later / (first + later):
+                   round trips are absorbed as beyond the cone's, mu < mu_c); of the light a rough
+                   coat lets in, the share forward_share that only its facets facing the view let in
+                   is refracted beyond the cone and leaves as the trapped light does (glossy_bounces'
+                   beyond). A mirror under a smooth coat gives tau^2 (1 - F) / (1 - E tau^2 F).
+                   share = later / (first + later):
                    returned by the coat's Fresnel inside the cone or trapped by total internal reflection
                    beyond it, that light has met the base's slopes more than once and leaves in a wider lobe
                    around the same mirror direction (trapped_alpha; the conductor draws it so). The share is
@@ -453,10 +456,15 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
         survive = o.let("survive", survive + m * t * t)
     survive = o.select(o.gt(x, 0.0), survive / o.max(mu_c, 1e-6), o.color(1.0))
     w_lobe, _later, w_beyond = glossy_bounces(o, E, Et, tau, P, T1, tir, e_out, survive - e_out, r_b, e, a_top)
+    # the light a rough top lets in beyond what a smooth one would enters refracted forward, beyond the escape cone
+    # of the base's reflection: it leaves as the trapped light does (forward_share)
+    t_fwd = o.let("t_fwd", forward_share(o, fresnel_o, e, top_roughness))
+    w_lobe = o.mix(w_lobe, w_beyond, t_fwd)
     # diffuse base
     w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - Et * r_in, 1e-6))
     # the share as if the coat were clear (docstring): then e_out is the hemispherical transmittance from
-    # inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out
+    # inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out. It leaves out the forward light, which leaves later: at
+    # grazing, where a lobe's width hardly shows, for 8 nodes
     e_clear = o.let("e_clear", (1.0 - f_avg) / (e * e))
     _light, share, _beyond = glossy_bounces(o, E, Et, 1.0, P, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top)
     blend = o.let("blend", o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0))
@@ -996,6 +1004,12 @@ def native_seen_alpha(o, seen_alpha: FLOAT, share: COLOR) -> FLOAT:
 TOP_ALBEDO_FIT = (1.8612, 1.2195, 5.5748, 1.7447, 0.8361, 1.8788)
 
 
+def _top_shift(o, a):
+    """top_albedo's (u, divisor) at the top's alpha a (TOP_ALBEDO_FIT): constants for a constant roughness."""
+    u1, p1, u2, p2, v1, q = TOP_ALBEDO_FIT
+    return o.let("u", u1 * o.pow(a, p1) / (1.0 + u2 * o.pow(a, p2))), 1.0 + v1 * o.pow(a, q)
+
+
 @formula
 def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     """Directional albedo of a rough dielectric top's reflection (what Cycles' layer() takes from its
@@ -1005,11 +1019,45 @@ def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     scattering. Against the random walk over black (IOR 1.05-3, roughness 0-1): 0.0061 off on average at 0-85
     degrees, 0.061 at most (the hand-made form before, F(c + (1 - c) alpha) / (1 + 1.5 alpha^2): 0.0123, too dark
     by 0.02-0.03 at 65-75 degrees under roughness 0.3-0.6); exactly the smooth Fresnel at roughness 0."""
-    u1, p1, u2, p2, v1, q = TOP_ALBEDO_FIT
-    a = o.let("a", _bare_alpha(o, roughness))  # 0 at roughness 0, where u = 0 and the divisor 1
-    u = o.let("u", u1 * o.pow(a, p1) / (1.0 + u2 * o.pow(a, p2)))
+    u, divisor = _top_shift(o, _bare_alpha(o, roughness))  # 0 and 1 at roughness 0
     c = o.clamp(cos_o, 0.0, 1.0)
-    return fresnel_dielectric(o, c + (1.0 - c) * u, eta) / (1.0 + v1 * o.pow(a, q))  # in [0, 1]: F is, u, a >= 0
+    return fresnel_dielectric(o, c + (1.0 - c) * u, eta) / divisor  # in [0, 1]: F is, u, a >= 0
+
+
+# forward_share's (1 - alpha)^FORWARD_SPREAD, what a rougher coat's spread leaves beyond the escape cone, and its
+# (eta - 1) / FORWARD_ETA (at most 1), how far beyond the cone's edge the forward light lies: chosen through the chain
+# (lab/lama_lab/escape_chain.py: the stored grid of metals under rough coats and the reference table's; flat for a
+# spread of 1-3) and on the albedo check (docs/NOTES.md).
+FORWARD_SPREAD = 2.0
+FORWARD_ETA = 0.4
+
+
+@formula
+def forward_share(o, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
+    """Share of the light a rough top of relative IOR eta >= 1 lets in (1 - A, A = its albedo, top_albedo) that
+    enters beyond what a smooth one would because its facets face the view more squarely: (F - F')+ / (1 - A), F' =
+    F(c + (1 - c) u) the Fresnel at top_albedo's shifted cosine (fresnel_o = F(cos_o, eta)). Toward grazing those
+    facets lean toward the view and refract the light forward, far from the normal, so that the base's reflection of
+    it lies beyond the coat's escape cone and leaves as trapped light (coating_weight); times
+    (1 - alpha)^FORWARD_SPREAD, what a rougher coat's spread leaves beyond, and by min((eta - 1) / FORWARD_ETA, 1):
+    under a coat of low IOR the cone's edge is near grazing and the forward light just beyond it, where the coat's
+    slopes let it out about as readily as from within (the trapped light's per-bounce escape does not follow that
+    edge). F' is taken with the rise from F0 scaled
+    as the shifted cosine scales Schlick's, F0 + (F - F0)(1 - u)^5: linear in F, so for a constant IOR and roughness
+    it costs a few nodes and no second Fresnel (against the exact F' the share moves by at most 0.025 at IOR 1.5,
+    0.04 at 2.2, 0.09 at 3 and 0.16 at 1.1; through the chain either gives the same, escape_chain's rough grid
+    0.0120 -> 0.0107). 0 for a smooth top, at IOR 1 and at normal view."""
+    e = o.max(eta, 1.0)
+    a = o.let("a", _bare_alpha(o, roughness))
+    u, divisor = _top_shift(o, a)
+    s5 = o.let("s5", o.pow(1.0 - u, 5.0))
+    f0 = o.let("f0", ((e - 1.0) / (e + 1.0)) * ((e - 1.0) / (e + 1.0)))
+    # with rise = F - F0: F - F' = (1 - s5) rise and 1 - A = 1 - (F0 + s5 rise) / divisor, the constants grouped so
+    # that a constant IOR and roughness leave 7 nodes on the view (fresnel_o is a Fresnel, within [0, 1])
+    rise = o.let("rise", fresnel_o - f0)
+    scale = (1.0 - s5) * o.pow(1.0 - a, FORWARD_SPREAD) * o.clamp((e - 1.0) / FORWARD_ETA, 0.0, 1.0)
+    let_in = (1.0 - f0 / divisor) - rise * (s5 / divisor)
+    return o.clamp(rise * scale, 0.0, 1.0) / o.max(let_in, 1e-6)
 
 
 @formula(outputs=("color", "fac"))
