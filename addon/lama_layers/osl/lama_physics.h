@@ -240,7 +240,7 @@ float lama_rough_escape(float cos_o, float fresnel_o, float eta, float roughness
     float a = r * r;
     float a2 = max(a * a, 1e-12);
     float smooth = 1.0 - clamp(fresnel_o, 0.0, 1.0);
-    return ((eta > 1.0001) * (a > 0.0)) ? (((sin_m_11 / sqrt((sin_m_11 * sin_m_11) + ((a2 * cos_m_12) * cos_m_12))) + (sin_p_14 / sqrt((sin_p_14 * sin_p_14) + ((a2 * max(cos_p_13, 0.0)) * max(cos_p_13, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_9) / (((1.0 - a2) * c2_9) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(e)) * a) / (a + 0.013)) : smooth;
+    return ((eta > 1.0001) * (a > 0.0)) ? (((sin_m_11 / sqrt((sin_m_11 * sin_m_11) + ((a2 * cos_m_12) * cos_m_12))) + (sin_p_14 / sqrt((sin_p_14 * sin_p_14) + ((a2 * max(cos_p_13, 0.0)) * max(cos_p_13, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_9) / (((1.0 - a2) * c2_9) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(max(eta, 1.0001))) * a) / (a + 0.013)) : smooth;
 }
 
 // Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1, seen at
@@ -381,14 +381,14 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     float cos_p_27;
     float sin_p_28;
     lama_view_in_coat(cos_mirror, e, c2_23, st_24, sin_m_25, cos_m_26, cos_p_27, sin_p_28);
+    float f_avg = lama_fresnel_average(e);
     float e_2 = max(e, 1.0001);
     float e2m1 = (e_2 - 1.0) * (e_2 + 1.0);
     float r = clamp(top_roughness, 0.0, 1.0);
     float a = r * r;
     float a2 = max(a * a, 1e-12);
     float smooth = 1.0 - clamp(F, 0.0, 1.0);
-    float through = ((e > 1.0001) * (a > 0.0)) ? (((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((a2 * cos_m_26) * cos_m_26))) + (sin_p_28 / sqrt((sin_p_28 * sin_p_28) + ((a2 * max(cos_p_27, 0.0)) * max(cos_p_27, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_23) / (((1.0 - a2) * c2_23) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(e_2)) * a) / (a + 0.013)) : smooth;
-    float f_avg = lama_fresnel_average(e);
+    float through = ((e > 1.0001) * (a > 0.0)) ? (((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((a2 * cos_m_26) * cos_m_26))) + (sin_p_28 / sqrt((sin_p_28 * sin_p_28) + ((a2 * max(cos_p_27, 0.0)) * max(cos_p_27, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_23) / (((1.0 - a2) * c2_23) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - f_avg) * a) / (a + 0.013)) : smooth;
     float a_2 = lama_alpha(r_b);
     float sa2 = (0.99221521 * a_2) * a_2;
     float w_m = 1.0 + cos_m_26;

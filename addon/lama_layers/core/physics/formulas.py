@@ -295,12 +295,15 @@ def rough_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT
     """Share of the light inside a coat of relative IOR eta >= 1 and this roughness, heading up along the
     refraction of an outside direction at cos_o (fresnel_o = F(cos_o, eta)), that the interface lets out
     at once; exactly 1 - F for a smooth one (view_in_coat's angles)."""
-    return _rough_escape(o, view_in_coat(o, cos_o, eta), fresnel_o, eta, roughness)
+    f_avg = fresnel_average(o, o.max(eta, 1.0 + ETA_EPS))
+    return _rough_escape(o, view_in_coat(o, cos_o, eta), fresnel_o, eta, roughness, f_avg)
 
 
-def _rough_escape(o, view, fresnel_o, eta, roughness):
-    """rough_escape from view_in_coat's angles. A facet transmits a ray within the critical angle theta_c of its
-    normal, so of GGX facets (alpha) a ray at theta' inside meets, about
+def _rough_escape(o, view, fresnel_o, eta, roughness, f_avg):
+    """rough_escape from view_in_coat's angles and f_avg = fresnel_average(eta), which coating_weight also needs
+    (within ETA_EPS of eta = 1 the smooth 1 - F is selected, so how eta is clamped for it does not matter). A facet
+    transmits a ray within the critical angle theta_c of its normal, so of GGX facets (alpha) a ray at theta'
+    inside meets, about
         g(tan theta_c) (g(tan(theta_c - theta')) + g(tan(theta_c + theta'))) / 2,  g(u) = u / sqrt(alpha^2 + u^2),
     transmit (g = 1 beyond 90 degrees), of the (1 + g(cot theta')) / 2 it can meet at all (at theta' = 0 that is
     g(tan theta_c)^2 = 1 / (1 + alpha^2 (eta^2 - 1)), the GGX slope disc of radius tan theta_c; about half at the
@@ -323,7 +326,7 @@ def _rough_escape(o, view, fresnel_o, eta, roughness):
     visible = 1.0 + o.sqrt((e2m1 + c2) / o.fma(1.0 - a2, c2, e2m1 + a2))
     facets = (g_minus + g_plus) / (visible * o.sqrt(1.0 + a2 * e2m1))
     smooth = o.let("smooth", 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
-    through = o.max(smooth, (1.0 - fresnel_average(o, e)) * a / (a + ROUGH_ESCAPE_FLOOR))
+    through = o.max(smooth, (1.0 - f_avg) * a / (a + ROUGH_ESCAPE_FLOOR))
     # a smooth coat (or none) takes 1 - F as it is: what facets * through comes to there, without its nodes
     return o.select(o.gt(eta, 1.0 + ETA_EPS) * o.gt(a, 0.0), facets * through, smooth)
 
@@ -439,8 +442,8 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     # escape cone around the coat's
     F = o.let("F", o.clamp(fresnel_mirror, 0.0, 1.0))
     view = view_in_coat(o, cos_mirror, e)  # for both escapes: the lobe's from the cone, the coat's own
-    through = o.let("through", _rough_escape(o, view, F, e, top_roughness))
     f_avg = o.let("f_avg", fresnel_average(o, e))
+    through = o.let("through", _rough_escape(o, view, F, e, top_roughness, f_avg))
     P, near, T1 = _cone_escape(o, view, e, r_b, through, f_avg)
     # what a rough coat's facets totally reflect of what a smooth one would let out: beyond the cone, trapped
     tir = o.let("tir", P * near * o.max(1.0 - F - through, 0.0))
