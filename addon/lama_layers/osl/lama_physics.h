@@ -312,15 +312,14 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 // enters beyond what a smooth one would because its facets face the view more squarely: (F - F')+ / (1 - A), F' =
 // F(c + (1 - c) u) the Fresnel at top_albedo's shifted cosine (fresnel_o = F(cos_o, eta)). Toward grazing those
 // facets lean toward the view and refract the light forward, far from the normal, so that the base's reflection of
-// it lies beyond the coat's escape cone and leaves as trapped light (coating_weight); times
-// (1 - alpha)^FORWARD_SPREAD, what a rougher coat's spread leaves beyond, and by min((eta - 1) / FORWARD_ETA, 1):
-// under a coat of low IOR the cone's edge is near grazing and the forward light just beyond it, where the coat's
-// slopes let it out about as readily as from within (the trapped light's per-bounce escape does not follow that
-// edge). F' is taken with the rise from F0 scaled
-// as the shifted cosine scales Schlick's, F0 + (F - F0)(1 - u)^5: linear in F, so for a constant IOR and roughness
-// it costs a few nodes and no second Fresnel (against the exact F' the share moves by at most 0.025 at IOR 1.5,
-// 0.04 at 2.2, 0.09 at 3 and 0.16 at 1.1; through the chain either gives the same, escape_chain's rough grid
-// 0.0120 -> 0.0107). 0 for a smooth top, at IOR 1 and at normal view.
+// it lies beyond the coat's escape cone and leaves as trapped light (coating_weight). Times (1 - alpha)^
+// FORWARD_SPREAD, what a rougher coat's spread leaves beyond, and min((eta - 1) / FORWARD_ETA, 1): under a coat of
+// low IOR the cone's edge is near grazing and the forward light just beyond it, where the coat's slopes let it out
+// about as readily as from within (the trapped light's per-bounce escape does not follow that edge). F' is taken
+// with the rise from F0 scaled as the shifted cosine scales Schlick's, F0 + (F - F0)(1 - u)^5: linear in F, so
+// for a constant IOR and roughness it costs a few nodes and no second Fresnel (against the exact F', F - F' moves
+// by at most 0.025 at IOR 1.5, 0.04 at 2.2, 0.10 at 3 and 0.17 at 1.1; through the chain either gives the same,
+// escape_chain's rough grid 0.0120 -> 0.0107). 0 for a smooth top, at IOR 1 and at normal view.
 float lama_forward_share(float fresnel_o, float eta, float roughness)
 {
     float r = clamp(roughness, 0.0, 1.0);
