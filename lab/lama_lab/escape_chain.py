@@ -6,17 +6,22 @@ cone (and of what leaves at once); the light beyond the cone, trapped by total i
 the full walk (``stochastic.albedo_grid``: the microsurface walk validated against the geometric truth,
 ``truth_furnace``) through the chain, on METALS: gold and copper of roughness 0.1-0.7 under smooth clear coats of
 IOR 1.5-3, views 0-80 degrees. ``errors`` measures the chain on the reference table's metals under smooth coats
-(``stochastic.reference_table()``: clear and tinted, IOR 1.1-3, roughness up to 0.3, views 0-85 degrees).
+(``stochastic.reference_table()``: clear and tinted, IOR 1.1-3, roughness up to 0.3, views 0-85 degrees), or under
+its rough ones; ``rough_grid_errors`` on ROUGH_CASES, 432 metals under rough coats walked once and stored (what the
+rough coat's terms, formulas.FORWARD_SPREAD and FORWARD_ETA among them, are judged on).
 
-The chain, per slab and view (numpy, the formulas as the layer evaluates them): the top's Fresnel F, then the
-base's share (1 - F) F_b(mu_t) M(f0, alpha) w, F_b the metal's Fresnel relative to the coat at the refracted
-angle, M its own multi-GGX darkening (``multiscatter_fresnel``: what the closure keeps with ``lobe_energy``), w
-``base_weight`` (Rough Coating) with ``albedo_under``'s albedos. ``tests/test_escape_chain.py`` holds its level
-and that the shipped ESCAPE_TRAP is the fit.
+The chain, per slab and view (numpy, the formulas as the layer evaluates them): the top's reflection F (the
+Fresnel under a smooth coat, top_albedo under a rough one), then the base's share (1 - F) F_b(mu_t) M(f0, alpha) w,
+F_b the metal's Fresnel relative to the coat at the refracted angle, M its own multi-GGX darkening
+(``multiscatter_fresnel``: what the closure keeps with ``lobe_energy``), w ``base_weight`` (Rough Coating) with
+``albedo_under``'s albedos. ``tests/test_escape_chain.py`` holds its levels and that the shipped ESCAPE_TRAP is the
+fit.
 
     PYTHONPATH=addon:lab python -m lama_lab.escape_chain    (the chain's errors, and ESCAPE_TRAP refitted)
     PYTHONPATH=addon:lab python -m lama_lab.escape_chain --split [--paths N]   (first and later light, chain
         against the walk split by base visits, on METALS of roughness >= 0.2: about 10 min at 3000 paths)
+    PYTHONPATH=addon:lab python -m lama_lab.escape_chain rough-grid   (walks ROUGH_CASES again into ROUGH_GRID_PATH:
+        about 4 min on 2 cores)
 """
 
 from pathlib import Path
