@@ -326,7 +326,8 @@ float lama_forward_share(float fresnel_o, float eta, float roughness)
     float a = r * r;
     float u = (1.8612 * pow(a, 1.2195)) / (1.0 + (5.5748 * pow(a, 1.7447)));
     float s5 = pow(1.0 - u, 5.0);
-    float f0 = ((max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0)) * ((max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0));
+    float r0 = (max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0);
+    float f0 = r0 * r0;
     float rise = fresnel_o - f0;
     return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 2.0)) * clamp((max(eta, 1.0) - 1.0) / 0.4, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8361 * pow(a, 1.8788))))) - (rise * (s5 / (1.0 + (0.8361 * pow(a, 1.8788))))), 1e-06);
 }
@@ -767,7 +768,8 @@ void lama_dielectric_albedos(float eta_b, float eta, output float returned_out, 
 // Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2.
 color lama_dielectric_albedo(float ior, color reflection_tint)
 {
-    return clamp(reflection_tint, 0.0, 1.0) * (((ior - 1.0) / (ior + 1.0)) * ((ior - 1.0) / (ior + 1.0)));
+    float r0 = (ior - 1.0) / (ior + 1.0);
+    return clamp(reflection_tint, 0.0, 1.0) * (r0 * r0);
 }
 
 // The albedos a coat of absolute IOR ``ior`` (under air) sees its base with in the inter-reflections

@@ -947,11 +947,16 @@ def albedo_under(o, albedo: COLOR, conductor_n: COLOR, conductor_k: COLOR, surfa
     return o.select(conductor, tint * cone, returned), o.select(conductor, tint * beyond, trapped)
 
 
+def _normal_reflectance(o, ior):
+    """((ior - 1) / (ior + 1))^2: a smooth dielectric's Fresnel at normal incidence, F0."""
+    r = o.let("r0", (ior - 1.0) / (ior + 1.0))
+    return r * r
+
+
 @formula
 def dielectric_albedo(o, ior: FLOAT, reflection_tint: COLOR) -> COLOR:
     """Normal-incidence reflectance of a dielectric, tint ((ior - 1) / (ior + 1))^2."""
-    r = (ior - 1.0) / (ior + 1.0)
-    return o.clamp(reflection_tint, 0.0, 1.0) * (r * r)
+    return o.clamp(reflection_tint, 0.0, 1.0) * _normal_reflectance(o, ior)
 
 
 @formula(outputs=("color", "density"))
@@ -1053,7 +1058,7 @@ def forward_share(o, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     a = o.let("a", _bare_alpha(o, roughness))
     u, divisor = _top_shift(o, a)
     s5 = o.let("s5", o.pow(1.0 - u, 5.0))
-    f0 = o.let("f0", ((e - 1.0) / (e + 1.0)) * ((e - 1.0) / (e + 1.0)))
+    f0 = o.let("f0", _normal_reflectance(o, e))
     # with rise = F - F0: F - F' = (1 - s5) rise and 1 - A = 1 - (F0 + s5 rise) / divisor, the constants grouped so
     # that a constant IOR and roughness leave 7 nodes on the view (fresnel_o is a Fresnel, within [0, 1])
     rise = o.let("rise", fresnel_o - f0)
