@@ -114,9 +114,11 @@ def test_06_stored_rough_grid_is_todays():
 def test_07_the_forward_light_leaves_as_trapped_light():
     """Metals under rough coats through the chain (the top's reflection top_albedo), on the stored grid (432 slabs,
     what FORWARD_SPREAD and FORWARD_ETA were chosen on with the table) and on the reference table's metals under
-    0.3- and 0.6-rough coats (48 slabs). Measured: grid mean |error| 0.0107, max 0.090; table 0.0133, max 0.076 --
-    without the forward share (its exponent made huge) 0.0120 / 0.113 and 0.0152 / 0.102. The exponent is flat
-    between 1 and 3 (grid 0.0105-0.0109, table 0.0131-0.0135): the shipped one within 3 % of either end on both."""
+    0.3- and 0.6-rough coats (48 slabs). Measured: grid mean |error| 0.0108, max 0.092; table 0.0130, max 0.070 --
+    without the forward share (its exponent made huge) 0.0125 / 0.108 and 0.0157 / 0.098. The exponent is flat
+    between 1 and 3 (grid 0.0107-0.0110, table 0.0128-0.0132): the shipped one within 3 % of either end on both.
+    (With the top's albedo at a linearly shifted cosine, before top_albedo's quadrature shift: 0.0107 / 0.090 and
+    0.0133 / 0.076.)"""
     from lama_lab import escape
 
     table = S.reference_table()
@@ -126,7 +128,7 @@ def test_07_the_forward_light_leaves_as_trapped_light():
             return (EC.summary(EC.rough_grid_errors()), EC.summary(EC.errors(table, rough=True)))
 
     (grid, _, grid_max), (tab, _, tab_max) = means()
-    assert grid <= 1.05 * 0.0107 and grid_max <= 0.1 and tab <= 1.05 * 0.0133 and tab_max <= 0.08, (grid, tab)
+    assert grid <= 1.05 * 0.0108 and grid_max <= 0.1 and tab <= 1.05 * 0.0130 and tab_max <= 0.08, (grid, tab)
     (grid_off, _, _), (tab_off, _, _) = means(1e9)
     assert grid_off > grid + 0.001 and tab_off > tab + 0.001, (grid_off, grid, tab_off, tab)
     for spread in (1.0, 3.0):

@@ -148,7 +148,9 @@ def test_13b_the_weight_adds_the_floor_to_the_base_slopes():
                         base_albedo=gold, trapped_albedo=gold, top_roughness=0.3)[0]
     both = ref.base_weight("ROUGH_COATING", cos, base_roughness=0.3, **coat)
     np.testing.assert_allclose(both, weight(0.3 * 2 ** 0.25), rtol=1e-9)
-    assert np.all(both < weight(0.3) - 1e-3), "rougher than either alone: more is trapped under IOR 3"
+    # beyond 84 degrees (cos[0], 87) the light the rough top lets in forward (forward_share: 0.4 of it there) leaves as
+    # trapped light for either base, which the rougher one lets out faster
+    assert np.all(both[1:] < weight(0.3)[1:] - 1e-3), "rougher than either alone: more is trapped under IOR 3"
     np.testing.assert_allclose(ref.base_weight("ROUGH_COATING", cos, base_roughness=0.0, **coat), weight(floor),
                                rtol=1e-6)
     for r in (0.0, 0.3, 0.7):

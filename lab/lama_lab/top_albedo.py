@@ -3,9 +3,9 @@
 Cycles' ``layer()`` dims what lies under a dielectric top by the albedo of its reflection, which it takes from a
 table; the native implementation mixes the base with a Glossy BSDF by a factor it has to compute
 (``formulas.native_dielectric_top``), ``formulas.top_albedo``: the smooth Fresnel at a cosine moved toward the
-normal, scaled, F(c + (1 - c) u, eta) v, with u and v functions of the roughness and the IOR alone
+normal, scaled, F(sqrt(c^2 + (1 - c^2) u^2), eta) v, with u and v functions of the roughness alone
 (``formulas.TOP_ALBEDO_FIT``), so that for a constant roughness and IOR they fold and the mix costs what the
-smooth Fresnel does.
+smooth Fresnel does and a few nodes.
 
 ``table`` is the random walk's albedo of a rough dielectric interface over ``Black`` (what it transmits does not
 come back; ``lama_lab.stochastic``, multiple scattering between the facets included) over ``IORS`` x
@@ -13,7 +13,8 @@ come back; ``lama_lab.stochastic``, multiple scattering between the facets inclu
 rewrites it, about a minute). ``fit`` fits the constants to it; ``tests/test_top_albedo.py`` checks both are
 current. The hand-made form before (F(c + (1 - c) alpha) / (1 + 1.5 alpha^2)) was 0.012 off it on average at
 0-85 degrees, too dark by 0.02-0.03 at 65-75 degrees under roughness 0.3-0.6, which left the native coatings
-darker than the OSL ones there (docs/NOTES.md).
+darker than the OSL ones there; its fitted linear shift F(c + (1 - c) u) 0.0061, still too dark at 65-80 degrees
+and too bright at 85 under roughness 0.2-0.45; the quadrature shift 0.0044 (docs/NOTES.md).
 
     PYTHONPATH=addon:lab python -m lama_lab.top_albedo          (the fit's errors, and a refit)
     PYTHONPATH=addon:lab python -m lama_lab.top_albedo table    (rewrite the stored walk)

@@ -308,28 +308,29 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
     beyond_out = tau * trapped;
 }
 
-// Share of the light a rough top of relative IOR eta >= 1 lets in (1 - A, A = its albedo, top_albedo) that
-// enters beyond what a smooth one would because its facets face the view more squarely: (F - F')+ / (1 - A), F' =
-// F(c + (1 - c) u) the Fresnel at top_albedo's shifted cosine (fresnel_o = F(cos_o, eta)). Toward grazing those
+// Share of the light a rough top of relative IOR eta >= 1 lets in (1 - A) that enters beyond what a smooth one
+// would because its facets face the view more squarely: (F - F')+ / (1 - A), fresnel_o = F = F(cos_o, eta), F' the
+// Fresnel at a cosine shifted toward the normal by top_albedo's u and A = F' / its divisor. Toward grazing those
 // facets lean toward the view and refract the light forward, far from the normal, so that the base's reflection of
 // it lies beyond the coat's escape cone and leaves as trapped light (coating_weight). Times (1 - alpha)^
 // FORWARD_SPREAD, what a rougher coat's spread leaves beyond, and min((eta - 1) / FORWARD_ETA, 1): under a coat of
 // low IOR the cone's edge is near grazing and the forward light just beyond it, where the coat's slopes let it out
-// about as readily as from within (the trapped light's per-bounce escape does not follow that edge). F' is taken
-// with the rise from F0 scaled as the shifted cosine scales Schlick's, F0 + (F - F0)(1 - u)^5: linear in F, so
-// for a constant IOR and roughness it costs a few nodes and no second Fresnel (against the exact F', F - F' moves
-// by at most 0.025 at IOR 1.5, 0.04 at 2.2, 0.10 at 3 and 0.17 at 1.1; through the chain either gives the same,
-// escape_chain's rough grid 0.0120 -> 0.0107). 0 for a smooth top, at IOR 1 and at normal view.
+// about as readily as from within (the trapped light's per-bounce escape does not follow that edge). F' is the
+// linear shift c + (1 - c) u's, with the rise from F0 scaled as that shift scales Schlick's, F0 + (F - F0)(1 -
+// u)^5: linear in F, so for a constant IOR and roughness it costs a few nodes and no second Fresnel. Through the
+// chain (escape_chain's rough grid / the reference table's rough coats) it is the better: 0.0108 / 0.0130, where
+// top_albedo's own quadrature shift, exact, gives 0.0112 / 0.0138 and needs a second Fresnel. 0 for a smooth top,
+// at IOR 1 and at normal view.
 float lama_forward_share(float fresnel_o, float eta, float roughness)
 {
     float r = clamp(roughness, 0.0, 1.0);
     float a = r * r;
-    float u = (1.8612 * pow(a, 1.2195)) / (1.0 + (5.5748 * pow(a, 1.7447)));
+    float u = (1.1385 * pow(a, 0.8241)) / (1.0 + (2.2899 * pow(a, 1.5828)));
     float s5 = pow(1.0 - u, 5.0);
     float r0 = (max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0);
     float f0 = r0 * r0;
     float rise = fresnel_o - f0;
-    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 2.0)) * clamp((max(eta, 1.0) - 1.0) / 0.4, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8361 * pow(a, 1.8788))))) - (rise * (s5 / (1.0 + (0.8361 * pow(a, 1.8788))))), 1e-06);
+    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 2.0)) * clamp((max(eta, 1.0) - 1.0) / 0.4, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8546 * pow(a, 1.6558))))) - (rise * (s5 / (1.0 + (0.8546 * pow(a, 1.6558))))), 1e-06);
 }
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
@@ -847,17 +848,21 @@ float lama_native_seen_alpha(float seen_alpha, color share)
 }
 
 // Directional albedo of a rough dielectric top's reflection (what Cycles' layer() takes from its
-// LUT): the smooth Fresnel at a cosine moved toward the normal by u, over 1 + v1 alpha^q (TOP_ALBEDO_FIT; u and
-// the divisor depend on the roughness alone, so for a constant one the mix costs what the smooth Fresnel does).
-// Rough facets face a grazing view more squarely, and the roughest lose light into the interior by multiple
-// scattering. Against the random walk over black (IOR 1.05-3, roughness 0-1): 0.0061 off on average at 0-85
-// degrees, 0.061 at most (the hand-made form before, F(c + (1 - c) alpha) / (1 + 1.5 alpha^2): 0.0123, too dark
-// by 0.02-0.03 at 65-75 degrees under roughness 0.3-0.6); exactly the smooth Fresnel at roughness 0.
+// LUT): the smooth Fresnel at a cosine moved toward the normal, sqrt(c^2 + (1 - c^2) u^2), over 1 + v1 alpha^q
+// (TOP_ALBEDO_FIT; u and the divisor depend on the roughness alone, so for a constant one the mix costs what the
+// smooth Fresnel does and a few nodes). Rough facets face a grazing view more squarely -- the visible facets'
+// tilt adds to the view's in quadrature, so the shift grows toward grazing -- and the roughest lose light into the
+// interior by multiple scattering. Against the random walk over black (IOR 1.05-3, roughness 0-1): 0.0044 off on
+// average at 0-85 degrees, 0.064 at most (at roughness 1 under IOR 3); the linear shift c + (1 - c) u before,
+// 0.0061, too dark by 0.02-0.03 at 65-80 degrees and too bright by 0.02 at 85 under roughness 0.2-0.45, where it
+// rose too steeply (docs/NOTES.md); exactly the smooth Fresnel at roughness 0.
 float lama_top_albedo(float cos_o, float eta, float roughness)
 {
     float r = clamp(roughness, 0.0, 1.0);
-    float u = (1.8612 * pow(r * r, 1.2195)) / (1.0 + (5.5748 * pow(r * r, 1.7447)));
-    return lama_fresnel_dielectric(clamp(cos_o, 0.0, 1.0) + ((1.0 - clamp(cos_o, 0.0, 1.0)) * u), eta) / (1.0 + (0.8361 * pow(r * r, 1.8788)));
+    float u = (1.1385 * pow(r * r, 0.8241)) / (1.0 + (2.2899 * pow(r * r, 1.5828)));
+    float c_top = clamp(cos_o, 0.0, 1.0);
+    float c2_top = c_top * c_top;
+    return lama_fresnel_dielectric(sqrt(((1.0 - c2_top) * (u * u)) + c2_top), eta) / (1.0 + (0.8546 * pow(r * r, 1.6558)));
 }
 
 // A dielectric top as a Fresnel mix: (1 - fac) below + fac glossy(color). fac = topMix x the
