@@ -94,9 +94,8 @@ SUBSET = (
 # 65-75 deg, where the top's too-dark reflection had offset a too-bright base, as in the OSL implementation; its
 # mean fell, 0.0096 -> 0.0079. It rose again, 0.0520 -> 0.0587, and Smooth Coating's 0.0359 -> 0.0414, when that fit
 # took a quadrature shift: the top's reflection now right at 65-80 deg under 0.6-rough coats, rough copper under a
-# tinted IOR-2.2 one shows at 75 deg the base's excess the OSL implementation has (full grid, RGB mean: +0.032, OSL
-# +0.014) where
-# it was +0.023; the means fell.)
+# tinted IOR-2.2 one shows at 75 deg the base's excess the OSL implementation has (full grid, RGB mean: +0.032 where
+# it was +0.023, OSL +0.014); the means fell.)
 MEASURED = {
     ("osl", "ROUGH_COATING"): (0.0068, 0.0668),
     ("osl", "SMOOTH_COATING"): (0.0064, 0.0656),
