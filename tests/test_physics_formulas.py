@@ -72,8 +72,9 @@ def test_07_grazing_path_stays_finite_through_refraction():
 
 @pytest.mark.parametrize("eta", [1.0, 1.33, 1.5, 2.0, 3.0])
 def test_08_diffuse_exchange_conserves_energy_and_matches_the_mean_fresnel(eta):
-    e_out, r_in = evaluate(F.diffuse_exchange, eta=eta, absorption_color=(1, 1, 1), x=0.0)
+    e_out, r_in, escaped2 = evaluate(F.diffuse_exchange, eta=eta, absorption_color=(1, 1, 1), x=0.0)
     assert np.allclose(e_out + r_in, 1.0)
+    np.testing.assert_allclose(escaped2, e_out, rtol=1e-12)  # without absorption what escapes is what would return
     # light leaving a Lambertian under a smooth interface: (1 - F_avg) / eta^2
     assert e_out == pytest.approx(np.full(3, (1 - exact.fresnel_avg(eta)) / eta**2), abs=3e-4)
 

@@ -5,9 +5,11 @@ lab/lama_lab/data/top_albedo.npz), the stored walk is today's, and its limits ar
 import numpy as np
 import pytest
 
+from lama_lab import stochastic as S
 from lama_lab import top_albedo as T
 from lama_layers.core.physics import formulas as F
-from lama_layers.core.physics.ops import evaluate
+from lama_layers.core.physics import reference as ref
+from lama_layers.core.physics.ops import FLOAT, evaluate
 
 BELOW_85 = np.asarray(T.VIEWS_DEG) <= 85.0
 
@@ -58,3 +60,56 @@ def test_03_limits():
         e = np.array([evaluate(F.top_albedo, cos_o=c, eta=eta, roughness=r) for r in rough])
         assert np.all((e >= 0.0) & (e <= 1.0)), (eta, e)
         assert np.all(np.diff(e[:, [0, -2]], axis=0) <= 1e-12), (eta, e[:, [0, -2]])
+
+
+def _diffuse_under_rough_coats(table):
+    """The layer (top_albedo over Rough Coating's weight, formulas evaluated in numpy) minus the walk, (slabs, views,
+    RGB), for the reference table's diffuse bases under 0.3- and 0.6-rough coats (clear and tinted, IOR 1.1-3)."""
+    mu = np.asarray(table.cos_o)
+    out = []
+    for label, slab in zip(table.labels, table.slabs, strict=True):
+        if not label.startswith("diffuse|") or "|r=0.0|" in label:
+            continue
+        coat, rho = slab.coats[0], np.array(slab.base.albedo)
+        top = evaluate(F.top_albedo, cos_o=mu, eta=np.full(mu.shape, coat.ior),
+                       roughness=np.full(mu.shape, coat.roughness))[:, None]
+        w = ref.base_weight("ROUGH_COATING", mu, top_ior=coat.ior, top_roughness=coat.roughness,
+                            absorption_color=coat.absorption_color, absorption_radius=coat.absorption_radius,
+                            top_thickness=coat.thickness, base_is_diffuse=True, base_albedo=tuple(rho))
+        out.append(top + (1.0 - top) * w * rho - table.mean[table.labels.index(label)])
+    return np.abs(np.array(out))
+
+
+@pytest.mark.unit
+def test_04_a_rough_coat_lets_out_more_of_a_diffuse_base(monkeypatch):
+    """rough_let_out, k = (1 - A_avg) / (1 - F_avg): exactly 1 for a smooth coat and at IOR 1, rising with the
+    roughness (to within 0.001), within 0.01 of the ratio from a numerical cosine-weighted average of top_albedo;
+    and what it is for: a diffuse base under the reference table's rough coats (16 slabs) through the layer's
+    formulas against the walk, mean / max |error| 0.0037 / 0.022, where the smooth coat's exchange (k = 1) is
+    0.0050 / 0.026, too dark under 0.6-rough clear coats by about 0.01 at every view."""
+    k = lambda e, r: float(evaluate(F.rough_let_out, eta=e, roughness=r))  # noqa: E731
+    x, w = np.polynomial.legendre.leggauss(64)
+    m, wm = 0.5 * (x + 1.0), 0.5 * w
+
+    def numerical(e, r):
+        avg = [np.sum(wm * 2.0 * m * evaluate(F.top_albedo, cos_o=m, eta=np.full(m.shape, e),
+                                               roughness=np.full(m.shape, rr))) for rr in (0.0, r)]
+        return (1.0 - avg[1]) / (1.0 - avg[0])
+
+    for e in (1.05, 1.5, 2.2, 3.0):
+        assert k(e, 0.0) == 1.0
+        ks = [k(e, r) for r in np.linspace(0.0, 1.0, 11)]
+        assert np.all(np.diff(ks) >= -1e-3), (e, ks)  # at IOR 1.05 the midpoint's error is the rise's size
+        for r in (0.3, 0.6, 1.0):
+            assert abs(k(e, r) - numerical(e, r)) < 0.01, (e, r, k(e, r), numerical(e, r))
+    assert k(1.0, 0.6) == 1.0
+    table = S.reference_table()
+    shipped = _diffuse_under_rough_coats(table)
+    def smooth_let_out(o, eta: FLOAT, roughness: FLOAT) -> FLOAT:
+        return o.max(eta, 1.0) * 0.0 + 1.0
+
+    monkeypatch.setattr(F, "rough_let_out", F.formula(smooth_let_out))
+    smooth = _diffuse_under_rough_coats(table)
+    assert len(shipped) == 16
+    assert shipped.mean() <= 0.0040 and shipped.max() <= 0.024, (shipped.mean(), shipped.max())
+    assert shipped.mean() < smooth.mean() - 0.001, (shipped.mean(), smooth.mean())

@@ -133,8 +133,10 @@ float lama_critical_cos(float eta)
 //     r_in = int_0^1 2 mu tau(mu)^2 dmu - int_{mu_c}^1 2 mu tau(mu)^2 (1 - F_int(mu)) dmu,
 // tau(mu) = c^(x / mu), x = thickness / radius; so without absorption e_out + r_in = 1 exactly.
 // 4-point Gauss-Legendre on each interval; on [mu_c, 1] in s with mu = mu_c + (1 - mu_c) s^2,
-// which removes the sqrt(mu - mu_c) of the Fresnel transmission at the critical angle.
-void lama_diffuse_exchange(float eta, color absorption_color, float x, output color e_out_out, output color r_in_out)
+// which removes the sqrt(mu - mu_c) of the Fresnel transmission at the critical angle. escaped2: the second
+// integral, what of the escaping light would have come back down (r_in = all - escaped2), for a coat that lets
+// out a different share (rough_let_out).
+void lama_diffuse_exchange(float eta, color absorption_color, float x, output color e_out_out, output color r_in_out, output color escaped2_out)
 {
     float mu_c = lama_critical_cos(eta);
     color t0 = lama_transmittance(absorption_color, x / 0.06943184420297371);
@@ -167,6 +169,7 @@ void lama_diffuse_exchange(float eta, color absorption_color, float x, output co
     color escaped2_4 = escaped2_3 + ((escape3 * tu3) * tu3);
     e_out_out = e_out_4;
     r_in_out = max(all_paths_4 - escaped2_4, 0.0);
+    escaped2_out = escaped2_4;
 }
 
 // Cosine-weighted hemispherical average of the dielectric Fresnel reflectance, eta >= 1
@@ -175,6 +178,22 @@ void lama_diffuse_exchange(float eta, color absorption_color, float x, output co
 float lama_fresnel_average(float eta)
 {
     return (max(eta, 1.0) - 1.0) / (4.08567 + (1.00071 * max(eta, 1.0)));
+}
+
+// How many times more of the light a diffuse base scatters up a rough coat lets out than a smooth one: k = (1 -
+// A_avg) / (1 - F_avg), by reciprocity the ratio of their cosine-weighted average transmittances from outside (so
+// also from inside), F_avg = fresnel_average, A_avg the average of top_albedo. Its facets let in more light
+// toward grazing (A falls below F) and, turned, let out some beyond the escape cone. With top_albedo's shifted
+// cosine c'^2 = c^2 (1 - u^2) + u^2 the average is (F_avg - u^2 F(u / sqrt 2)) / ((1 - u^2) D), the Fresnel over
+// c' < u taken at its midpoint: within 0.006 of the numerical average (IOR 1.05-3, roughness 0-1). k = 1 for a
+// smooth coat; 1.04 for a 0.6-rough IOR-1.5 one, 1.07 at IOR 3. Constants for a constant IOR and roughness.
+float lama_rough_let_out(float eta, float roughness)
+{
+    float r = clamp(roughness, 0.0, 1.0);
+    float u = (1.1385 * pow(r * r, 0.8241)) / (1.0 + (2.2899 * pow(r * r, 1.5828)));
+    float u2_out = u * u;
+    float f_avg_out = lama_fresnel_average(max(eta, 1.0));
+    return (1.0 - clamp((f_avg_out - (u2_out * lama_fresnel_dielectric(u * 0.7071067811865476, max(eta, 1.0)))) / ((1.0 - u2_out) * (1.0 + (0.8546 * pow(r * r, 1.6558)))), 0.0, f_avg_out)) / max(1.0 - f_avg_out, 1e-06);
 }
 
 // A view at cos_o outside refracted into a coat of relative IOR eta > 1, against the coat's escape cone
@@ -373,15 +392,16 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     color tau = (x > 0.0) ? pow(clamp(absorption_color, 0.0, 1.0), x / lama_rough_refracted_cos(cos_o, e, top_roughness)) : color(1.0);
     color e_out_21;
     color r_in_22;
-    lama_diffuse_exchange(e, absorption_color, x, e_out_21, r_in_22);
+    color escaped2_23;
+    lama_diffuse_exchange(e, absorption_color, x, e_out_21, r_in_22, escaped2_23);
     float F = clamp(fresnel_mirror, 0.0, 1.0);
-    float c2_23;
-    float st_24;
-    float sin_m_25;
-    float cos_m_26;
-    float cos_p_27;
-    float sin_p_28;
-    lama_view_in_coat(cos_mirror, e, c2_23, st_24, sin_m_25, cos_m_26, cos_p_27, sin_p_28);
+    float c2_24;
+    float st_25;
+    float sin_m_26;
+    float cos_m_27;
+    float cos_p_28;
+    float sin_p_29;
+    lama_view_in_coat(cos_mirror, e, c2_24, st_25, sin_m_26, cos_m_27, cos_p_28, sin_p_29);
     float f_avg = lama_fresnel_average(e);
     float e_2 = max(e, 1.0001);
     float e2m1 = (e_2 - 1.0) * (e_2 + 1.0);
@@ -389,14 +409,14 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     float a = r * r;
     float a2 = max(a * a, 1e-12);
     float smooth = 1.0 - clamp(F, 0.0, 1.0);
-    float through = ((e > 1.0001) * (a > 0.0)) ? (((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((a2 * cos_m_26) * cos_m_26))) + (sin_p_28 / sqrt((sin_p_28 * sin_p_28) + ((a2 * max(cos_p_27, 0.0)) * max(cos_p_27, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_23) / (((1.0 - a2) * c2_23) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - f_avg) * a) / (a + 0.013)) : smooth;
+    float through = ((e > 1.0001) * (a > 0.0)) ? (((sin_m_26 / sqrt((sin_m_26 * sin_m_26) + ((a2 * cos_m_27) * cos_m_27))) + (sin_p_29 / sqrt((sin_p_29 * sin_p_29) + ((a2 * max(cos_p_28, 0.0)) * max(cos_p_28, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_24) / (((1.0 - a2) * c2_24) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - f_avg) * a) / (a + 0.013)) : smooth;
     float a_2 = lama_alpha(r_b);
     float sa2 = (0.99221521 * a_2) * a_2;
-    float w_m = 1.0 + cos_m_26;
+    float w_m = 1.0 + cos_m_27;
     float t_perp = 1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))));
-    float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_25 / sqrt((sin_m_25 * sin_m_25) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_27) / ((1.0 - cos_p_27) + (sa2 * (1.0 + cos_p_27)))));
-    float T1 = ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - f_avg, through, (e > 1.0001) ? pow(q, 2.1373) : 1.0);
-    float tir = (((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * ((e > 1.0001) ? pow(q, 2.1373) : 1.0)) * max((1.0 - F) - through, 0.0);
+    float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_26 / sqrt((sin_m_26 * sin_m_26) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_28) / ((1.0 - cos_p_28) + (sa2 * (1.0 + cos_p_28)))));
+    float T1 = ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - f_avg, through, (e > 1.0001) ? pow(q, 2.1373) : 1.0);
+    float tir = (((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * ((e > 1.0001) ? pow(q, 2.1373) : 1.0)) * max((1.0 - F) - through, 0.0);
     float r_2 = clamp(top_roughness, 0.0, 1.0);
     float a_top = r_2 * r_2;
     color Et = clamp(trapped_albedo, 0.0, 1.0);
@@ -405,21 +425,22 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     color survive = (mw0 * lama_transmittance(absorption_color, x / max(mw0, 0.0001))) * lama_transmittance(absorption_color, x / max(mw0, 0.0001));
     float mw1 = mu_cw * 0.7886751345948129;
     color survive_2 = survive + ((mw1 * lama_transmittance(absorption_color, x / max(mw1, 0.0001))) * lama_transmittance(absorption_color, x / max(mw1, 0.0001)));
-    color light_29;
-    color later_30;
-    color beyond_31;
-    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, r_b, e, a_top, light_29, later_30, beyond_31);
+    color light_30;
+    color later_31;
+    color beyond_32;
+    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, r_b, e, a_top, light_30, later_31, beyond_32);
     float t_fwd = lama_forward_share(fresnel_o, e, top_roughness);
-    color w_diffuse = (tau * e_out_21) / max(1.0 - (Et * r_in_22), 1e-06);
+    float k_out = lama_rough_let_out(e, top_roughness);
+    color w_diffuse = ((tau * k_out) * e_out_21) / max(1.0 - (Et * (r_in_22 - ((k_out - 1.0) * escaped2_23))), 1e-06);
     float e_clear = (1.0 - f_avg) / (e * e);
-    color light_32;
-    color later_33;
-    color beyond_34;
-    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_24) / ((1.0 - st_24) + (sa2 * (1.0 + st_24)))) + sqrt((1.0 + st_24) / ((1.0 + st_24) + (sa2 * (1.0 - st_24)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top, light_32, later_33, beyond_34);
+    color light_33;
+    color later_34;
+    color beyond_35;
+    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top, light_33, later_34, beyond_35);
     float blend = clamp((r_b - 0.9) * 10.0, 0.0, 1.0);
-    weight_out = mix(mix(light_29, beyond_31, t_fwd), w_diffuse, blend);
-    share_out = later_33;
-    beyond_out = mix(beyond_31, w_diffuse, blend);
+    weight_out = mix(mix(light_30, beyond_32, t_fwd), w_diffuse, blend);
+    share_out = later_34;
+    beyond_out = mix(beyond_32, w_diffuse, blend);
 }
 
 // Cosine-weighted average of a white GGX lobe's single-scattering albedo (GGX_EAVG_FIT): 1 when smooth,
@@ -534,15 +555,15 @@ void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fres
 {
     float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
     float f = clamp(base_floor, 0.0, 1.0);
-    color weight_35;
-    color share_36;
-    color beyond_37;
-    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_35, share_36, beyond_37);
+    color weight_36;
+    color share_37;
+    color beyond_38;
+    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_36, share_37, beyond_38);
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
-    color weight = mix(color(1.0), weight_35, m);
+    color weight = mix(color(1.0), weight_36, m);
     weight_out = weight;
-    trapped_share_out = (m < 1.0) ? clamp(((m * share_36) * weight_35) / max(weight, 1e-06), 0.0, 1.0) : share_36;
-    beyond_tint_out = max((m < 1.0) ? mix(color(1.0), beyond_37, m) : beyond_37, 0.0) / max(weight, 1e-06);
+    trapped_share_out = (m < 1.0) ? clamp(((m * share_37) * weight_36) / max(weight, 1e-06), 0.0, 1.0) : share_37;
+    beyond_tint_out = max((m < 1.0) ? mix(color(1.0), beyond_38, m) : beyond_38, 0.0) / max(weight, 1e-06);
 }
 
 // Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
@@ -561,10 +582,11 @@ float lama_layer_roughness(float top_roughness, float base_roughness, float base
 color lama_layer_albedo(float top_mix, float top_ior, color top_albedo, color base_albedo, color coat_albedo, color absorption_color, float absorption_radius, float thickness)
 {
     float m = clamp(top_mix, 0.0, 1.0);
-    color e_out_38;
-    color r_in_39;
-    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_38, r_in_39);
-    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_38) * e_out_38, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
+    color e_out_39;
+    color r_in_40;
+    color escaped2_41;
+    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_39, r_in_40, escaped2_41);
+    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_39) * e_out_39, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
 }
 
 // A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0)).
@@ -729,11 +751,11 @@ void lama_conductor_fresnel_averages(color n, color k, float mu_c, output color 
 void lama_conductor_albedos(color n, color k, float eta, output color returned_out, output color trapped_out)
 {
     float mu_c = lama_critical_cos(eta);
-    color cone_40;
-    color beyond_41;
-    lama_conductor_fresnel_averages(n, k, mu_c, cone_40, beyond_41);
-    returned_out = cone_40;
-    trapped_out = beyond_41;
+    color cone_42;
+    color beyond_43;
+    lama_conductor_fresnel_averages(n, k, mu_c, cone_42, beyond_43);
+    returned_out = cone_42;
+    trapped_out = beyond_43;
 }
 
 // A smooth dielectric base's albedos (its IOR relative to the coat above it, eta_b, below 1 under a denser
@@ -793,18 +815,18 @@ void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float
 {
     color n_rel = conductor_n / max(ior, 0.0001);
     color k_rel = conductor_k / max(ior, 0.0001);
-    color returned_42;
-    color trapped_43;
-    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_42, trapped_43);
+    color returned_44;
+    color trapped_45;
+    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_44, trapped_45);
     float eta_s = lama_relative_ior(max(surface_ior, 1.0), max(ior, 1.0));
     float f_avg = lama_fresnel_average(eta_s);
     float leave = (1.0 - f_avg) / (eta_s * eta_s);
     color d_tint = clamp(albedo / max(lama_dielectric_albedo(interior_ior, color(1.0)), 1e-06), 0.0, 1.0);
-    float returned_44;
-    float trapped_45;
-    lama_dielectric_albedos(interior_ior / max(ior, 0.0001), max(ior, 1.0), returned_44, trapped_45);
-    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_42 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * returned_44 : albedo;
-    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_43 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * trapped_45 : albedo;
+    float returned_46;
+    float trapped_47;
+    lama_dielectric_albedos(interior_ior / max(ior, 0.0001), max(ior, 1.0), returned_46, trapped_47);
+    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_44 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * returned_46 : albedo;
+    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_45 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * trapped_47 : albedo;
 }
 
 // Volume Absorption inputs for a Lama Dielectric's interior: sigma_a = -ln(absorptionColor) /

@@ -173,8 +173,8 @@ def critical_cos(o, eta: FLOAT) -> FLOAT:
     return o.sqrt((e - 1.0) * (e + 1.0)) / e
 
 
-@formula(outputs=("e_out", "r_in"))
-def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR, COLOR):
+@formula(outputs=("e_out", "r_in", "escaped2"))
+def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR, COLOR, COLOR):
     """Light exchanged between a diffuse base and the coat above it, all bounces, thin-layer limit
     (Weidlich & Wilkie's assumptions; pbrt-v4's LayeredBxDF without scattering in the medium).
     Light scattered up by the base, cosine-distributed inside the coat, leaves with
@@ -183,7 +183,9 @@ def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR
         r_in = int_0^1 2 mu tau(mu)^2 dmu - int_{mu_c}^1 2 mu tau(mu)^2 (1 - F_int(mu)) dmu,
     tau(mu) = c^(x / mu), x = thickness / radius; so without absorption e_out + r_in = 1 exactly.
     4-point Gauss-Legendre on each interval; on [mu_c, 1] in s with mu = mu_c + (1 - mu_c) s^2,
-    which removes the sqrt(mu - mu_c) of the Fresnel transmission at the critical angle."""
+    which removes the sqrt(mu - mu_c) of the Fresnel transmission at the critical angle. escaped2: the second
+    integral, what of the escaping light would have come back down (r_in = all - escaped2), for a coat that lets
+    out a different share (rough_let_out)."""
     mu_c = o.let("mu_c", critical_cos(o, eta))
     all_ = e_out = escaped2 = 0.0
     for i in range(4):
@@ -196,7 +198,7 @@ def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR
         escape = o.let(f"escape{i}", du * 2.0 * u * (1.0 - fresnel_dielectric(o, u, 1.0 / o.max(eta, 1.0))))
         e_out = o.let("e_out", e_out + escape * tu)
         escaped2 = o.let("escaped2", escaped2 + escape * tu * tu)
-    return e_out, o.max(all_ - escaped2, 0.0)
+    return e_out, o.max(all_ - escaped2, 0.0), escaped2
 
 
 # Escape of a glossy lobe through the coat: lab/lama_lab/escape.py fits ESCAPE_FIT (alpha's scale s, the masking
@@ -214,6 +216,23 @@ def fresnel_average(o, eta: FLOAT) -> FLOAT:
     reflectance inside the escape cone seen from below: the cone maps onto the whole hemisphere."""
     e = o.max(eta, 1.0)
     return (e - 1.0) / (4.08567 + 1.00071 * e)
+
+
+@formula
+def rough_let_out(o, eta: FLOAT, roughness: FLOAT) -> FLOAT:
+    """How many times more of the light a diffuse base scatters up a rough coat lets out than a smooth one: k = (1 -
+    A_avg) / (1 - F_avg), by reciprocity the ratio of their cosine-weighted average transmittances from outside (so
+    also from inside), F_avg = fresnel_average, A_avg the average of top_albedo. Its facets let in more light
+    toward grazing (A falls below F) and, turned, let out some beyond the escape cone. With top_albedo's shifted
+    cosine c'^2 = c^2 (1 - u^2) + u^2 the average is (F_avg - u^2 F(u / sqrt 2)) / ((1 - u^2) D), the Fresnel over
+    c' < u taken at its midpoint: within 0.006 of the numerical average (IOR 1.05-3, roughness 0-1). k = 1 for a
+    smooth coat; 1.04 for a 0.6-rough IOR-1.5 one, 1.07 at IOR 3. Constants for a constant IOR and roughness."""
+    e = o.max(eta, 1.0)
+    u, divisor = _top_shift(o, _bare_alpha(o, roughness))
+    u2 = o.let("u2_out", u * u)
+    f_avg = o.let("f_avg_out", fresnel_average(o, e))
+    a_avg = (f_avg - u2 * fresnel_dielectric(o, u * 0.7071067811865476, e)) / ((1.0 - u2) * divisor)
+    return (1.0 - o.clamp(a_avg, 0.0, f_avg)) / o.max(1.0 - f_avg, 1e-6)
 
 
 @formula(outputs=("c2", "st", "sin_m", "cos_m", "cos_p", "sin_p"))
@@ -437,7 +456,7 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     # the refracted path is never shorter than the thickness: no path, no absorption, decided on x alone
     path = o.pow(o.clamp(absorption_color, 0.0, 1.0), x / rough_refracted_cos(o, cos_o, e, top_roughness))
     tau = o.let("tau", o.select(o.gt(x, 0.0), path, o.color(1.0)))
-    e_out, r_in = diffuse_exchange(o, e, absorption_color, x)
+    e_out, r_in, escaped2 = diffuse_exchange(o, e, absorption_color, x)
     # glossy base: its lobe around the mirror of the refracted view about its own normal (mirror_view), the coat's
     # escape cone around the coat's
     F = o.let("F", o.clamp(fresnel_mirror, 0.0, 1.0))
@@ -464,7 +483,9 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     t_fwd = o.let("t_fwd", forward_share(o, fresnel_o, e, top_roughness))
     w_lobe = o.mix(w_lobe, w_beyond, t_fwd)
     # diffuse base
-    w_diffuse = o.let("w_diffuse", tau * e_out / o.max(1.0 - Et * r_in, 1e-6))
+    # a rough coat lets out k >= 1 times what a smooth one does of the light the base scatters up (rough_let_out)
+    k = o.let("k_out", rough_let_out(o, e, top_roughness))
+    w_diffuse = o.let("w_diffuse", tau * k * e_out / o.max(1.0 - Et * (r_in - (k - 1.0) * escaped2), 1e-6))
     # the share as if the coat were clear (docstring): then e_out is the hemispherical transmittance from
     # inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out. It leaves out the forward light, which leaves later: at
     # grazing, where a lobe's width hardly shows, for 8 nodes
@@ -650,7 +671,7 @@ def layer_albedo(o, top_mix: FLOAT, top_ior: FLOAT, top_albedo: COLOR, base_albe
     or diffuse top, which hides the base) gives 1 - (1 - topMix E_top)(1 - E_base)."""
     m = o.let("m", o.clamp(top_mix, 0.0, 1.0))
     x = o.max(thickness, 0.0) / o.max(absorption_radius, 1e-6)
-    tau_avg, _r = diffuse_exchange(o, 1.0, absorption_color, x)
+    tau_avg, _r, _e = diffuse_exchange(o, 1.0, absorption_color, x)
     through = o.mix(base_albedo, coat_albedo * tau_avg * tau_avg, m)
     hides = 1.0 - (1.0 - m * top_albedo) * (1.0 - base_albedo)
     return o.select(o.gt(o.abs(top_ior - 1.0), ETA_EPS), through, hides)
