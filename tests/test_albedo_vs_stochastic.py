@@ -20,10 +20,9 @@ cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Ble
 (with a rough coat letting out more of a diffuse base's light, rough_let_out. Before it, at 647b6ed: OSL Rough
 0.0068 / 0.0668 (0.0062 / 0.0435 at 0-75), Smooth 0.0064 / 0.0656, native Rough 0.0085 / 0.0683 (0.0074 / 0.0587),
 Smooth 0.0078 / 0.0694. With the native top's albedo at a cosine shifted in quadrature, top_albedo. Before it, at
-3f5492a: OSL Rough
-0.0070 / 0.0685 (0.0064 / 0.0440 at 0-75), Smooth 0.0067 / 0.0670, native Rough 0.0091 / 0.0757 (0.0073 /
-0.0520), Smooth 0.0084 / 0.0765 (0.0068 / 0.0359). With the light a rough top lets in at grazing leaving as trapped
-light, forward_share. Before it, at c688fbf: OSL
+3f5492a: OSL Rough 0.0070 / 0.0685 (0.0064 / 0.0440 at 0-75), Smooth 0.0067 / 0.0670, native Rough 0.0091 /
+0.0757 (0.0073 / 0.0520), Smooth 0.0084 / 0.0765 (0.0068 / 0.0359). With the light a rough top lets in at grazing
+leaving as trapped light, forward_share. Before it, at c688fbf: OSL
 Rough 0.0083 / 0.0769 (0.0070 / 0.0527 at 0-75), Smooth 0.0079 / 0.0758, native Rough 0.0109 / 0.0844 (0.0079 /
 0.0583), Smooth 0.0102 / 0.0848. With a glass's totally reflected light leaving as trapped light, beyond_tint;
 the native top's albedo fitted to the walk, TOP_ALBEDO_FIT; and Smooth Coating weighting its base as Rough Coating
