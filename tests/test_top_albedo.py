@@ -85,7 +85,7 @@ def test_04_a_rough_coat_lets_out_more_of_a_diffuse_base(monkeypatch):
     """rough_let_out, k = (1 - A_avg) / (1 - F_avg): exactly 1 for a smooth coat and at IOR 1, rising with the
     roughness (to within 0.001), within 0.01 of the ratio from a numerical cosine-weighted average of top_albedo;
     and what it is for: a diffuse base under the reference table's rough coats (16 slabs) through the layer's
-    formulas against the walk, mean / max |error| 0.0037 / 0.022, where the smooth coat's exchange (k = 1) is
+    formulas against the walk, mean / max |error| 0.0036 / 0.021, where the smooth coat's exchange (k = 1) is
     0.0050 / 0.026, too dark under 0.6-rough clear coats by about 0.01 at every view."""
     k = lambda e, r: float(evaluate(F.rough_let_out, eta=e, roughness=r))  # noqa: E731
     x, w = np.polynomial.legendre.leggauss(64)
