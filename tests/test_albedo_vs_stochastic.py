@@ -12,17 +12,17 @@ cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Ble
 |error| over slabs x 6 views x RGB):
 
     backend mode            all              views 0-75       coats of roughness 0
-    osl     ROUGH_COATING   0.0064 / 0.0668  0.0058 / 0.0435  0.0007 / 0.0071
-    osl     SMOOTH_COATING  0.0060 / 0.0656  0.0054 / 0.0435  0.0007 / 0.0071
-    native  ROUGH_COATING   0.0079 / 0.0683  0.0068 / 0.0587  0.0011 / 0.0043
+    osl     ROUGH_COATING   0.0063 / 0.0668  0.0057 / 0.0435  0.0007 / 0.0071
+    osl     SMOOTH_COATING  0.0059 / 0.0656  0.0053 / 0.0435  0.0007 / 0.0071
+    native  ROUGH_COATING   0.0078 / 0.0683  0.0067 / 0.0587  0.0011 / 0.0043
     native  SMOOTH_COATING  0.0072 / 0.0694  0.0062 / 0.0414  0.0011 / 0.0043
 
-(with a rough coat letting out more of a diffuse base's light, rough_let_out. Before it, at 647b6ed: OSL Rough
-0.0068 / 0.0668 (0.0062 / 0.0435 at 0-75), Smooth 0.0064 / 0.0656, native Rough 0.0085 / 0.0683 (0.0074 / 0.0587),
-Smooth 0.0078 / 0.0694. With the native top's albedo at a cosine shifted in quadrature, top_albedo. Before it, at
-3f5492a: OSL Rough 0.0070 / 0.0685 (0.0064 / 0.0440 at 0-75), Smooth 0.0067 / 0.0670, native Rough 0.0091 /
-0.0757 (0.0073 / 0.0520), Smooth 0.0084 / 0.0765 (0.0068 / 0.0359). With the light a rough top lets in at grazing
-leaving as trapped light, forward_share. Before it, at c688fbf: OSL
+(with a rough coat letting out more of a diffuse base's light, rough_let_out, at fb0cfc8. Before it, at 647b6ed:
+OSL Rough 0.0068 / 0.0668 (0.0062 / 0.0435 at 0-75), Smooth 0.0064 / 0.0656, native Rough 0.0085 / 0.0683 (0.0074 /
+0.0587), Smooth 0.0078 / 0.0694. With the native top's albedo at a cosine shifted in quadrature, top_albedo.
+Before it, at 3f5492a: OSL Rough 0.0070 / 0.0685 (0.0064 / 0.0440 at 0-75), Smooth 0.0067 / 0.0670, native Rough
+0.0091 / 0.0757 (0.0073 / 0.0520), Smooth 0.0084 / 0.0765 (0.0068 / 0.0359). With the light a rough top lets in at
+grazing leaving as trapped light, forward_share. Before it, at c688fbf: OSL
 Rough 0.0083 / 0.0769 (0.0070 / 0.0527 at 0-75), Smooth 0.0079 / 0.0758, native Rough 0.0109 / 0.0844 (0.0079 /
 0.0583), Smooth 0.0102 / 0.0848. With a glass's totally reflected light leaving as trapped light, beyond_tint;
 the native top's albedo fitted to the walk, TOP_ALBEDO_FIT; and Smooth Coating weighting its base as Rough Coating
@@ -99,15 +99,15 @@ SUBSET = (
 # tinted IOR-2.2 one shows at 75 deg the base's excess the OSL implementation has (full grid, RGB mean: +0.032 where
 # it was +0.023, OSL +0.014); the means fell.)
 MEASURED = {
-    ("osl", "ROUGH_COATING"): (0.0064, 0.0668),
-    ("osl", "SMOOTH_COATING"): (0.0060, 0.0656),
-    ("native", "ROUGH_COATING"): (0.0079, 0.0683),
+    ("osl", "ROUGH_COATING"): (0.0063, 0.0668),
+    ("osl", "SMOOTH_COATING"): (0.0059, 0.0656),
+    ("native", "ROUGH_COATING"): (0.0078, 0.0683),
     ("native", "SMOOTH_COATING"): (0.0072, 0.0694),
 }
 MEASURED_0_75 = {
-    ("osl", "ROUGH_COATING"): (0.0058, 0.0435),
-    ("osl", "SMOOTH_COATING"): (0.0054, 0.0435),
-    ("native", "ROUGH_COATING"): (0.0068, 0.0587),
+    ("osl", "ROUGH_COATING"): (0.0057, 0.0435),
+    ("osl", "SMOOTH_COATING"): (0.0053, 0.0435),
+    ("native", "ROUGH_COATING"): (0.0067, 0.0587),
     ("native", "SMOOTH_COATING"): (0.0062, 0.0414),
 }
 # Coats of roughness 0 (both modes are the same there): within the targets on this subset (not on
