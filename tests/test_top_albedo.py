@@ -9,7 +9,7 @@ from lama_lab import stochastic as S
 from lama_lab import top_albedo as T
 from lama_layers.core.physics import formulas as F
 from lama_layers.core.physics import reference as ref
-from lama_layers.core.physics.ops import FLOAT, evaluate
+from lama_layers.core.physics.ops import evaluate
 
 BELOW_85 = np.asarray(T.VIEWS_DEG) <= 85.0
 
@@ -105,10 +105,10 @@ def test_04_a_rough_coat_lets_out_more_of_a_diffuse_base(monkeypatch):
     assert k(1.0, 0.6) == 1.0
     table = S.reference_table()
     shipped = _diffuse_under_rough_coats(table)
-    def smooth_let_out(o, eta: FLOAT, roughness: FLOAT) -> FLOAT:
-        return o.max(eta, 1.0) * 0.0 + 1.0
+    def smooth_let_out(o, e, a, f_avg):  # what coating_weight calls (rough_let_out's body), k = 1
+        return o.max(e, 1.0) * 0.0 + 1.0
 
-    monkeypatch.setattr(F, "rough_let_out", F.formula(smooth_let_out))
+    monkeypatch.setattr(F, "_rough_let_out", smooth_let_out)
     smooth = _diffuse_under_rough_coats(table)
     assert len(shipped) == 16
     assert shipped.mean() <= 0.0040 and shipped.max() <= 0.024, (shipped.mean(), shipped.max())

@@ -187,16 +187,15 @@ float lama_fresnel_average(float eta)
 // cosine c'^2 = c^2 (1 - u^2) + u^2 the average is (F_avg - u^2 F(u / sqrt 2)) / ((1 - u^2) D), the Fresnel over
 // c' < u taken at its midpoint, in Schlick's form (u^2 < 0.12 weighs it): k within 0.009 of the ratio of the
 // numerical averages (IOR 1.05-3, roughness 0-1). k = 1 for a smooth coat; 1.04 for a 0.6-rough IOR-1.5 one,
-// 1.08 at IOR 3. Constants for a constant IOR and roughness; a varying roughness costs a diffuse base's weight 32
+// 1.08 at IOR 3. Constants for a constant IOR and roughness; a varying roughness costs a diffuse base's weight 30
 // nodes in the native implementation (a second Fresnel there cost 47).
 float lama_rough_let_out(float eta, float roughness)
 {
     float r = clamp(roughness, 0.0, 1.0);
     float u = (1.1385 * pow(r * r, 0.8241)) / (1.0 + (2.2899 * pow(r * r, 1.5828)));
     float u2_out = u * u;
-    float f_avg_out = lama_fresnel_average(max(eta, 1.0));
     float r0 = (max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0);
-    return (1.0 - clamp((f_avg_out - (u2_out * ((r0 * r0) + ((1.0 - (r0 * r0)) * pow(1.0 - (u * 0.7071067811865476), 5.0))))) / ((1.0 - u2_out) * (1.0 + (0.8546 * pow(r * r, 1.6558)))), 0.0, f_avg_out)) / max(1.0 - f_avg_out, 1e-06);
+    return (1.0 - clamp((lama_fresnel_average(max(eta, 1.0)) - (u2_out * ((r0 * r0) + ((1.0 - (r0 * r0)) * pow(1.0 - (u * 0.7071067811865476), 5.0))))) / ((1.0 - u2_out) * (1.0 + (0.8546 * pow(r * r, 1.6558)))), 0.0, lama_fresnel_average(max(eta, 1.0)))) / max(1.0 - lama_fresnel_average(max(eta, 1.0)), 1e-06);
 }
 
 // A view at cos_o outside refracted into a coat of relative IOR eta > 1, against the coat's escape cone
@@ -433,7 +432,10 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     color beyond_32;
     lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, r_b, e, a_top, light_30, later_31, beyond_32);
     float t_fwd = lama_forward_share(fresnel_o, e, top_roughness);
-    float k_out = lama_rough_let_out(e, top_roughness);
+    float u = (1.1385 * pow(a_top, 0.8241)) / (1.0 + (2.2899 * pow(a_top, 1.5828)));
+    float u2_out = u * u;
+    float r0 = (e - 1.0) / (e + 1.0);
+    float k_out = (1.0 - clamp((f_avg - (u2_out * ((r0 * r0) + ((1.0 - (r0 * r0)) * pow(1.0 - (u * 0.7071067811865476), 5.0))))) / ((1.0 - u2_out) * (1.0 + (0.8546 * pow(a_top, 1.6558)))), 0.0, f_avg)) / max(1.0 - f_avg, 1e-06);
     color w_diffuse = (tau * (k_out * e_out_21)) / max(1.0 - (Et * (r_in_22 - ((k_out - 1.0) * escaped2_23))), 1e-06);
     float e_clear = (1.0 - f_avg) / (e * e);
     color light_33;

@@ -227,12 +227,17 @@ def rough_let_out(o, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     cosine c'^2 = c^2 (1 - u^2) + u^2 the average is (F_avg - u^2 F(u / sqrt 2)) / ((1 - u^2) D), the Fresnel over
     c' < u taken at its midpoint, in Schlick's form (u^2 < 0.12 weighs it): k within 0.009 of the ratio of the
     numerical averages (IOR 1.05-3, roughness 0-1). k = 1 for a smooth coat; 1.04 for a 0.6-rough IOR-1.5 one,
-    1.08 at IOR 3. Constants for a constant IOR and roughness; a varying roughness costs a diffuse base's weight 32
+    1.08 at IOR 3. Constants for a constant IOR and roughness; a varying roughness costs a diffuse base's weight 30
     nodes in the native implementation (a second Fresnel there cost 47)."""
     e = o.max(eta, 1.0)
-    u, divisor = _top_shift(o, _bare_alpha(o, roughness))
+    return _rough_let_out(o, e, _bare_alpha(o, roughness), fresnel_average(o, e))
+
+
+def _rough_let_out(o, e, a, f_avg):
+    """rough_let_out from e = max(eta, 1), the coat's alpha a and f_avg = fresnel_average(e), which coating_weight
+    has already."""
+    u, divisor = _top_shift(o, a)
     u2 = o.let("u2_out", u * u)
-    f_avg = o.let("f_avg_out", fresnel_average(o, e))
     f0 = _normal_reflectance(o, e)
     grazing = f0 + (1.0 - f0) * o.pow(1.0 - u * 0.7071067811865476, 5.0)  # Schlick's F(u / sqrt 2): u^2 weighs it
     a_avg = (f_avg - u2 * grazing) / ((1.0 - u2) * divisor)
@@ -488,7 +493,7 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     w_lobe = o.mix(w_lobe, w_beyond, t_fwd)
     # diffuse base
     # a rough coat lets out k >= 1 times what a smooth one does of the light the base scatters up (rough_let_out)
-    k = o.let("k_out", rough_let_out(o, e, top_roughness))
+    k = o.let("k_out", _rough_let_out(o, e, a_top, f_avg))
     w_diffuse = o.let("w_diffuse", tau * (k * e_out) / o.max(1.0 - Et * (r_in - (k - 1.0) * escaped2), 1e-6))
     # the share as if the coat were clear (docstring): then e_out is the hemispherical transmittance from
     # inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out. It leaves out the forward light, which leaves later: at
