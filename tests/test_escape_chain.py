@@ -111,28 +111,34 @@ def test_06_stored_rough_grid_is_todays():
                                atol=1e-12, err_msg="rerun python -m lama_lab.escape_chain rough-grid")
 
 
-def test_07_the_forward_light_leaves_as_trapped_light():
-    """Metals under rough coats through the chain (the top's reflection top_albedo), on the stored grid (432 slabs,
-    what FORWARD_SPREAD and FORWARD_ETA were chosen on with the table) and on the reference table's metals under
-    0.3- and 0.6-rough coats (48 slabs). Measured: grid mean |error| 0.0108, max 0.092; table 0.0130, max 0.070 --
-    without the forward share (its exponent made huge) 0.0125 / 0.108 and 0.0157 / 0.098. The exponent is flat
-    between 1 and 3 (grid 0.0107-0.0110, table 0.0128-0.0132): the shipped one within 3 % of either end on both.
-    (With the top's albedo at a linearly shifted cosine, before top_albedo's quadrature shift: 0.0107 / 0.090 and
-    0.0133 / 0.076.)"""
+def test_07_the_rough_coats_terms_hold_their_level_and_are_the_fit():
+    """Metals under rough coats through the chain (the top's reflection top_albedo), on the stored grid (432 slabs)
+    and on the reference table's metals under 0.3- and 0.6-rough coats (48 slabs), which escape_chain.fit_rough
+    fits ROUGH_TERMS to. Measured: grid mean |error| 0.0102, max 0.066; table 0.0112, max 0.070. Each part earns
+    its place: without the forward share (its exponent FORWARD_SPREAD made huge) 0.0122 / 0.107 and 0.0146 / 0.097;
+    with the top's scattering taken inside the coat as outside (SCATTER_INSIDE = 0) 0.0107 / 0.092 and 0.0128 /
+    0.070 (as shipped before, FORWARD_SPREAD 2 and FORWARD_ETA 0.4: 0.0108 / 0.092 and 0.0130 / 0.070). The shipped
+    terms are the fit's optimum: 10 % either way on either does not lower the rms error. The forward share's
+    exponent, with the terms refitted for it: 0 / 1 / 2 give grid 0.0103 / 0.0102 / 0.0103, table 0.0113 / 0.0112 /
+    0.0116; on the albedo check 0 and 2 were the worse (docs/NOTES.md)."""
     from lama_lab import escape
 
     table = S.reference_table()
+    walk = EC.rough_grid()
 
-    def means(spread=None):
+    def measure(terms=None, spread=None):
         with escape.patched(FORWARD_SPREAD=spread):
-            return (EC.summary(EC.rough_grid_errors()), EC.summary(EC.errors(table, rough=True)))
+            grid, tab = EC.rough_errors(terms, walk, table)
+        both = np.concatenate([grid.ravel(), tab.ravel()])
+        return EC.summary(grid), EC.summary(tab), float(np.sqrt(np.mean(both**2)))
 
-    (grid, _, grid_max), (tab, _, tab_max) = means()
-    assert grid <= 1.05 * 0.0108 and grid_max <= 0.1 and tab <= 1.05 * 0.0130 and tab_max <= 0.08, (grid, tab)
-    (grid_off, _, _), (tab_off, _, _) = means(1e9)
-    assert grid_off > grid + 0.001 and tab_off > tab + 0.001, (grid_off, grid, tab_off, tab)
-    for spread in (1.0, 3.0):
-        (g, _, _), (t, _, _) = means(spread)
-        assert grid <= 1.03 * g and tab <= 1.03 * t, (spread, g, grid, t, tab)
+    (grid, _, grid_max), (tab, _, tab_max), rms = measure()
+    assert grid <= 1.05 * 0.0102 and grid_max <= 0.075 and tab <= 1.05 * 0.0112 and tab_max <= 0.08, (grid, tab)
+    inside, eta = EC.rough_terms()
+    for terms, spread in ((None, 1e9), ((0.0, eta), None)):
+        (g, _, _), (t, _, _), _ = measure(terms, spread)
+        assert g > grid + 4e-4 and t > tab + 0.001, (terms, spread, g, grid, t, tab)
+    for terms in ((0.9 * inside, eta), (1.1 * inside, eta), (inside, 0.9 * eta), (inside, 1.1 * eta)):
+        assert rms <= measure(terms)[2] + 1e-6, f"rerun python -m lama_lab.escape_chain rough-fit: {terms}"
     smooth = EC.errors(table)
     assert EC.summary(smooth)[0] <= 0.0035, "a smooth coat lets in no forward light: its level is the one above"

@@ -133,9 +133,10 @@ def test_13_seen_alpha_widens_by_eta_and_respects_the_floor():
 
 def test_13b_the_weight_adds_the_floor_to_the_base_slopes():
     """The weight sees the base with alpha^2 = alpha_base^2 + alpha_floor^2 (slope variances add; the floor is the
-    top's scattering, refraction_roughness): a rough base under a rough coat traps more light, so it is weighted
-    as one rougher than either alone; a smooth base as the floor. The top scatters in both coating modes: their
-    weights are the same, only the base's drawn roughness differs (Smooth Coating hands its base no floor)."""
+    top's scattering, refraction_roughness, narrowed inside the coat by eta^-SCATTER_INSIDE): a rough base under a
+    rough coat traps more light, so it is weighted as one rougher than either alone; a smooth base as the floor.
+    The top scatters in both coating modes: their weights are the same, only the base's drawn roughness differs
+    (Smooth Coating hands its base no floor)."""
     cos = np.linspace(0.05, 1.0, 20)
     gold = (0.9, 0.7, 0.4)
     coat = dict(top_ior=3.0, top_roughness=0.3, base_albedo=gold)
@@ -147,12 +148,15 @@ def test_13b_the_weight_adds_the_floor_to_the_base_slopes():
         return evaluate(F.coating_weight, cos_o=cos, fresnel_o=fresnel, cos_mirror=cos, fresnel_mirror=fresnel,
                         eta=3.0, absorption_color=(1, 1, 1), absorption_radius=1.0, thickness=0.0, base_roughness=r,
                         base_albedo=gold, trapped_albedo=gold, top_roughness=0.3)[0]
+    inside = floor * 3.0 ** -F.SCATTER_INSIDE
+    assert 0.2 < inside < floor, "narrowed, not gone"
     both = ref.base_weight("ROUGH_COATING", cos, base_roughness=0.3, **coat)
-    np.testing.assert_allclose(both, weight(0.3 * 2 ** 0.25), rtol=1e-9)
-    # beyond 84 degrees (cos[0], 87) the light the rough top lets in forward (forward_share: 0.4 of it there) leaves as
+    np.testing.assert_allclose(both, weight((0.3**4 + inside**4) ** 0.25), rtol=1e-9)
+    # from 84 degrees on (cos[1], 84; cos[0], 87) the light the rough top lets in forward (forward_share) leaves as
     # trapped light for either base, which the rougher one lets out faster
-    assert np.all(both[1:] < weight(0.3)[1:] - 1e-3), "rougher than either alone: more is trapped under IOR 3"
-    np.testing.assert_allclose(ref.base_weight("ROUGH_COATING", cos, base_roughness=0.0, **coat), weight(floor),
+    assert np.all(both[2:] < weight(0.3)[2:] - 1e-3), "rougher than either alone: more is trapped under IOR 3"
+    assert np.all(both[1] < weight(0.3)[1])
+    np.testing.assert_allclose(ref.base_weight("ROUGH_COATING", cos, base_roughness=0.0, **coat), weight(inside),
                                rtol=1e-6)
     for r in (0.0, 0.3, 0.7):
         np.testing.assert_array_equal(ref.base_weight("SMOOTH_COATING", cos, base_roughness=r, **coat),

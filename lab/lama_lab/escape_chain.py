@@ -8,20 +8,21 @@ the full walk (``stochastic.albedo_grid``: the microsurface walk validated again
 IOR 1.5-3, views 0-80 degrees. ``errors`` measures the chain on the reference table's metals under smooth coats
 (``stochastic.reference_table()``: clear and tinted, IOR 1.1-3, roughness up to 0.3, views 0-85 degrees), or under
 its rough ones; ``rough_grid_errors`` on ROUGH_CASES, 432 metals under rough coats walked once and stored (what the
-rough coat's terms, formulas.FORWARD_SPREAD and FORWARD_ETA among them, are judged on).
+rough coat's terms, formulas.SCATTER_INSIDE and FORWARD_ETA, are fitted on with the table's rough coats: fit_rough).
 
 The chain, per slab and view (numpy, the formulas as the layer evaluates them): the top's reflection F (the
 Fresnel under a smooth coat, top_albedo under a rough one), then the base's share (1 - F) F_b(mu_t) M(f0, alpha) w,
 F_b the metal's Fresnel relative to the coat at the refracted angle, M its own multi-GGX darkening
 (``multiscatter_fresnel``: what the closure keeps with ``lobe_energy``), w ``base_weight`` (Rough Coating) with
-``albedo_under``'s albedos. ``tests/test_escape_chain.py`` holds its levels and that the shipped ESCAPE_TRAP is the
-fit.
+``albedo_under``'s albedos. ``tests/test_escape_chain.py`` holds its levels and that the shipped ESCAPE_TRAP and
+ROUGH_TERMS are the fits.
 
     PYTHONPATH=addon:lab python -m lama_lab.escape_chain    (the chain's errors, and ESCAPE_TRAP refitted)
     PYTHONPATH=addon:lab python -m lama_lab.escape_chain --split [--paths N]   (first and later light, chain
         against the walk split by base visits, on METALS of roughness >= 0.2: about 10 min at 3000 paths)
     PYTHONPATH=addon:lab python -m lama_lab.escape_chain rough-grid   (walks ROUGH_CASES again into ROUGH_GRID_PATH:
         about 4 min on 2 cores)
+    PYTHONPATH=addon:lab python -m lama_lab.escape_chain rough-fit   (ROUGH_TERMS refitted: about 1 min)
 """
 
 from pathlib import Path
@@ -155,7 +156,7 @@ def split_walk(paths=3000, cases=None, cos_o=METAL_COS):
     return tuple(out)
 
 
-# The metals under rough coats the rough coat's terms are judged on through the chain (FORWARD_SPREAD chosen,
+# The metals under rough coats the rough coat's terms are judged on through the chain (ROUGH_TERMS fitted,
 # rough_refracted_cos and the trapped light's rough escape judged, docs/NOTES.md): gold, copper and silver of
 # roughness 0-0.45 under one coat of IOR 1.3 / 1.8 / 2.5 and roughness 0 / 0.2 / 0.45 / 0.7, clear or with one of two
 # absorptions, at the reference table's views; walked by stochastic.albedo_grid (a seed per point), stored in
@@ -208,6 +209,39 @@ def rough_grid_errors(walk=None):
     return np.array([albedo(rough_slab(c), ROUGH_COS) - w for c, w in zip(ROUGH_CASES, walk, strict=True)])
 
 
+# The rough coat's terms fitted together through the chain (fit_rough), in this order (ROUGH_ESCAPE_FLOOR is
+# rough_escape's own, chosen against its walk, escape.rough_transmission: through the chain it moves the means by
+# 0.0001).
+ROUGH_TERMS = ("SCATTER_INSIDE", "FORWARD_ETA")
+
+
+def rough_terms():
+    """The shipped values of ROUGH_TERMS."""
+    return tuple(float(getattr(F, name)) for name in ROUGH_TERMS)
+
+
+def rough_errors(terms=None, walk=None, table=None):
+    """(the stored grid's errors, the reference table's rough-coat errors) with ROUGH_TERMS = terms (the shipped
+    ones by default)."""
+    table = S.reference_table() if table is None else table
+    with escape.patched(**dict(zip(ROUGH_TERMS, terms or (None,) * len(ROUGH_TERMS), strict=True))):
+        return rough_grid_errors(walk), errors(table, rough=True)
+
+
+def fit_rough(start=None, iterations=12, walk=None, table=None):
+    """Least squares (Levenberg-Marquardt) of ROUGH_TERMS to the stored grid and the reference table's metals under
+    rough coats together, every view and channel counted once (the walk's own noise is under 0.002)."""
+    walk = rough_grid() if walk is None else walk
+    table = S.reference_table() if table is None else table
+
+    def residuals(x):
+        x = (x[0], max(x[1], 1e-2))
+        grid, tab = rough_errors(x, walk, table)
+        return np.concatenate([grid.ravel(), tab.ravel()])
+
+    return escape.least_squares(residuals, rough_terms() if start is None else start, iterations)
+
+
 def summary(e):
     """(mean |error|, mean |error| at the first five views, max |error|) of an errors() array (for the reference
     table those are 0-75 degrees)."""
@@ -232,6 +266,12 @@ if __name__ == "__main__":
 
     if "rough-grid" in sys.argv:
         write_rough_grid()
+        sys.exit()
+    if "rough-fit" in sys.argv:
+        for label, terms in (("shipped ", rough_terms()), ("refitted", tuple(round(float(x), 4) for x in fit_rough()))):
+            grid, tab = rough_errors(terms)
+            print(f"{label} {dict(zip(ROUGH_TERMS, terms, strict=True))}: grid mean / 0-75 / max",
+                  np.round(summary(grid), 4), " table", np.round(summary(tab), 4))
         sys.exit()
     if "--split" in sys.argv:
         _print_split(int(sys.argv[sys.argv.index("--paths") + 1]) if "--paths" in sys.argv else 3000)

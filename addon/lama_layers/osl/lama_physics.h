@@ -339,9 +339,9 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
 // about as readily as from within (the trapped light's per-bounce escape does not follow that edge). F' is the
 // linear shift c + (1 - c) u's, with the rise from F0 scaled as that shift scales Schlick's, F0 + (F - F0)(1 -
 // u)^5: linear in F, so for a constant IOR and roughness it costs a few nodes and no second Fresnel. Through the
-// chain (escape_chain's rough grid / the reference table's rough coats) it is the better: 0.0108 / 0.0130, where
-// top_albedo's own quadrature shift, exact, gives 0.0112 / 0.0138 and needs a second Fresnel. 0 for a smooth top,
-// at IOR 1 and at normal view.
+// chain (escape_chain's rough grid / the reference table's rough coats, before SCATTER_INSIDE) it was the better:
+// 0.0108 / 0.0130, where top_albedo's own quadrature shift, exact, gave 0.0112 / 0.0138 and needs a second
+// Fresnel. 0 for a smooth top, at IOR 1 and at normal view.
 float lama_forward_share(float fresnel_o, float eta, float roughness)
 {
     float r = clamp(roughness, 0.0, 1.0);
@@ -351,7 +351,7 @@ float lama_forward_share(float fresnel_o, float eta, float roughness)
     float r0 = (max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0);
     float f0 = r0 * r0;
     float rise = fresnel_o - f0;
-    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 2.0)) * clamp((max(eta, 1.0) - 1.0) / 0.4, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8546 * pow(a, 1.6558))))) - (rise * (s5 / (1.0 + (0.8546 * pow(a, 1.6558))))), 1e-06);
+    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 1.0)) * clamp((max(eta, 1.0) - 1.0) / 0.42, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8546 * pow(a, 1.6558))))) - (rise * (s5 / (1.0 + (0.8546 * pow(a, 1.6558))))), 1e-06);
 }
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
@@ -558,12 +558,13 @@ void lama_mirror_view(float cos_o, float fresnel_o, vector incoming, vector geom
 // hands its base in the situation. fresnel_o = F(cos_o, coat_eta); cos_mirror, fresnel_mirror: mirror_view's.
 void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fresnel_mirror, float coating, float top_mix, float top_ior, float outside_ior, color absorption_color, float absorption_radius, float thickness, float base_roughness, float base_floor, float base_is_diffuse, color base_albedo, color trapped_albedo, float top_roughness, output color weight_out, output color trapped_share_out, output color beyond_tint_out)
 {
+    float eta_coat = lama_coat_eta(top_ior, outside_ior);
     float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
-    float f = clamp(base_floor, 0.0, 1.0);
+    float f = clamp(base_floor, 0.0, 1.0) * pow(eta_coat, -0.123);
     color weight_36;
     color share_37;
     color beyond_38;
-    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, lama_coat_eta(top_ior, outside_ior), absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_36, share_37, beyond_38);
+    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, eta_coat, absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_36, share_37, beyond_38);
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
     color weight = mix(color(1.0), weight_36, m);
     weight_out = weight;

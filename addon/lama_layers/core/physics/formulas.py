@@ -629,6 +629,11 @@ def mirror_view(o, cos_o: FLOAT, fresnel_o: FLOAT, incoming: VECTOR, geometric_n
     return o.select(bumped, cos_m, cos_o), o.select(bumped, fresnel_dielectric(o, cos_m, e), fresnel_o)
 
 
+# The top's scattering a base's escape is taken with: the floor's roughness times eta^-SCATTER_INSIDE (base_weight),
+# fitted through the chain with FORWARD_ETA (lab/lama_lab/escape_chain.py: fit_rough).
+SCATTER_INSIDE = 0.123
+
+
 @formula(outputs=("weight", "trapped_share", "beyond_tint"))
 def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mirror: FLOAT, coating: FLOAT,
                 top_mix: FLOAT, top_ior: FLOAT, outside_ior: FLOAT, absorption_color: COLOR, absorption_radius: FLOAT,
@@ -647,12 +652,16 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
     # (alpha = roughness^2 without alpha()'s floor, so that a mirror under a smooth coat stays one). base_floor is
     # base_situation's scatter_floor: the top scatters the light it lets through whether or not the mode clamps the
     # base's drawn roughness, so only the drawn lobe tells the two coating modes apart
+    # the floor is the spread seen from outside; inside the denser coat refraction narrows it (to first order a
+    # facet tilted by t turns the light it lets in by (1 - 1 / eta) t inside, (eta - 1) t outside): eta^-SCATTER_INSIDE
+    # of it, an exponent fitted through the chain, well under first order's 1 / 2, because the same floor also
+    # stands for the exit's and the trapped light's share of the top's scattering (docs/NOTES.md)
+    e = o.let("eta_coat", coat_eta(o, top_ior, outside_ior))
     r = o.let("r", o.clamp(o.max(base_roughness, base_is_diffuse), 0.0, 1.0))
-    f = o.let("f", o.clamp(base_floor, 0.0, 1.0))
+    f = o.let("f", o.clamp(base_floor, 0.0, 1.0) * o.pow(e, -SCATTER_INSIDE))
     r_b = o.sqrt(o.sqrt(r * r * r * r + f * f * f * f))
-    w, share, beyond = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror,
-                                      coat_eta(o, top_ior, outside_ior), absorption_color, absorption_radius,
-                                      thickness, r_b, base_albedo, trapped_albedo, top_roughness)
+    w, share, beyond = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror, e, absorption_color,
+                                      absorption_radius, thickness, r_b, base_albedo, trapped_albedo, top_roughness)
     m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
     weight = o.let("weight", o.mix(o.color(1.0), w, m))
     # fully covered (m = 1, a constant in most materials) the share is coating_weight's as it is: no nodes
@@ -1070,12 +1079,13 @@ def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     return _top_fresnel(o, cos_o, eta, u) / divisor  # in [0, 1]: F is, u, a >= 0
 
 
-# forward_share's (1 - alpha)^FORWARD_SPREAD, what a rougher coat's spread leaves beyond the escape cone, and its
-# (eta - 1) / FORWARD_ETA (at most 1), how far beyond the cone's edge the forward light lies: chosen through the chain
-# (lab/lama_lab/escape_chain.py: the stored grid of metals under rough coats and the reference table's; flat for a
-# spread of 1-3) and on the albedo check (docs/NOTES.md).
-FORWARD_SPREAD = 2.0
-FORWARD_ETA = 0.4
+# forward_share's (1 - alpha)^FORWARD_SPREAD, what a rougher coat's spread leaves beyond the escape cone, chosen on
+# the albedo check among 0, 1 and 2 (docs/NOTES.md; through the chain, lab/lama_lab/escape_chain.py, on the stored
+# grid of metals under rough coats and the reference table's, they are within 0.0004), and its (eta - 1) /
+# FORWARD_ETA (at most 1), how far beyond the cone's edge the forward light lies, fitted through the chain with
+# SCATTER_INSIDE (escape_chain.fit_rough).
+FORWARD_SPREAD = 1.0
+FORWARD_ETA = 0.42
 
 
 @formula
@@ -1090,9 +1100,9 @@ def forward_share(o, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
     about as readily as from within (the trapped light's per-bounce escape does not follow that edge). F' is the
     linear shift c + (1 - c) u's, with the rise from F0 scaled as that shift scales Schlick's, F0 + (F - F0)(1 -
     u)^5: linear in F, so for a constant IOR and roughness it costs a few nodes and no second Fresnel. Through the
-    chain (escape_chain's rough grid / the reference table's rough coats) it is the better: 0.0108 / 0.0130, where
-    top_albedo's own quadrature shift, exact, gives 0.0112 / 0.0138 and needs a second Fresnel. 0 for a smooth top,
-    at IOR 1 and at normal view."""
+    chain (escape_chain's rough grid / the reference table's rough coats, before SCATTER_INSIDE) it was the better:
+    0.0108 / 0.0130, where top_albedo's own quadrature shift, exact, gave 0.0112 / 0.0138 and needs a second
+    Fresnel. 0 for a smooth top, at IOR 1 and at normal view."""
     e = o.max(eta, 1.0)
     a = o.let("a", _bare_alpha(o, roughness))
     u, divisor = _top_shift(o, a)
