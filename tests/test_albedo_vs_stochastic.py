@@ -12,15 +12,20 @@ cannot express a dielectric base that only reflects), 1024 px strip, 16 spp, Ble
 |error| over slabs x 6 views x RGB):
 
     backend mode            all              views 0-75       coats of roughness 0
-    osl     ROUGH_COATING   0.0066 / 0.0665  0.0060 / 0.0430  0.0007 / 0.0071
-    osl     SMOOTH_COATING  0.0062 / 0.0653  0.0056 / 0.0414  0.0007 / 0.0071
-    native  ROUGH_COATING   0.0083 / 0.0679  0.0075 / 0.0616  0.0011 / 0.0043
-    native  SMOOTH_COATING  0.0076 / 0.0690  0.0070 / 0.0444  0.0011 / 0.0043
+    osl     ROUGH_COATING   0.0067 / 0.0705  0.0061 / 0.0433  0.0007 / 0.0071
+    osl     SMOOTH_COATING  0.0063 / 0.0691  0.0057 / 0.0433  0.0007 / 0.0071
+    native  ROUGH_COATING   0.0085 / 0.0724  0.0077 / 0.0615  0.0011 / 0.0043
+    native  SMOOTH_COATING  0.0078 / 0.0745  0.0071 / 0.0444  0.0011 / 0.0043
 
-(with the top's scattering taken narrower inside the coat, SCATTER_INSIDE, and the forward share refitted with it.
-On the full grid every coating mode improved, OSL Rough 0.0066 -> 0.0060, native 0.0085 -> 0.0079; this subset's
-mean rose, because two of its nine metals are among the slabs it made worse: rough gold under a clear 0.3-rough
-IOR-3 coat, brighter near the normal (max 0.009 -> 0.021), and rough gold under a tinted 0.6-rough IOR-1.5 one.
+(with a rough coat's reflected light let out at a second facet, rough_escape's ROUGH_ESCAPE_AGAIN: on the full grid
+OSL Rough 0.0060 -> 0.0058, native 0.0079 -> 0.0076; on this subset its smooth gold under a tinted 0.3-rough IOR-1.1
+coat, already too bright at 85 deg, brightens there, the max 0.0665 -> 0.0705. Before it: OSL Rough 0.0066 / 0.0665
+(0.0060 / 0.0430 at 0-75), Smooth 0.0062 / 0.0653, native Rough 0.0083 / 0.0679 (0.0075 / 0.0616), Smooth 0.0076 /
+0.0690, with the top's scattering taken narrower inside the coat, SCATTER_INSIDE, and the forward share refitted
+with it. On the full grid every coating mode improved, OSL Rough 0.0066 -> 0.0060, native 0.0085 -> 0.0079; this
+subset's mean rose, because two of its nine metals are among the slabs it made worse: rough gold under a clear
+0.3-rough IOR-3 coat, brighter near the normal (max 0.009 -> 0.021), and rough gold under a tinted 0.6-rough
+IOR-1.5 one.
 Before it, at 475e5cd: OSL Rough 0.0063 / 0.0668 (0.0057 / 0.0435 at 0-75), Smooth 0.0059 / 0.0656, native Rough
 0.0078 / 0.0683 (0.0067 / 0.0587), Smooth 0.0072 / 0.0694. With a rough coat letting out more of a diffuse base's
 light, rough_let_out, at fb0cfc8. Before it, at 647b6ed:
@@ -103,19 +108,19 @@ SUBSET = (
 # mean fell, 0.0096 -> 0.0079. It rose again, 0.0520 -> 0.0587, and Smooth Coating's 0.0359 -> 0.0414, when that fit
 # took a quadrature shift: the top's reflection now right at 65-80 deg under 0.6-rough coats, rough copper under a
 # tinted IOR-2.2 one shows at 75 deg the base's excess the OSL implementation has (full grid, RGB mean: +0.032 where
-# it was +0.023, OSL +0.014); the means fell. The subset's means rose with SCATTER_INSIDE, the full grid's fell: the
-# module docstring.)
+# it was +0.023, OSL +0.014); the means fell. The subset's means rose with SCATTER_INSIDE and ROUGH_ESCAPE_AGAIN, the
+# full grid's fell: the module docstring.)
 MEASURED = {
-    ("osl", "ROUGH_COATING"): (0.0066, 0.0665),
-    ("osl", "SMOOTH_COATING"): (0.0062, 0.0653),
-    ("native", "ROUGH_COATING"): (0.0083, 0.0679),
-    ("native", "SMOOTH_COATING"): (0.0076, 0.0690),
+    ("osl", "ROUGH_COATING"): (0.0067, 0.0705),
+    ("osl", "SMOOTH_COATING"): (0.0063, 0.0691),
+    ("native", "ROUGH_COATING"): (0.0085, 0.0724),
+    ("native", "SMOOTH_COATING"): (0.0078, 0.0745),
 }
 MEASURED_0_75 = {
-    ("osl", "ROUGH_COATING"): (0.0060, 0.0430),
-    ("osl", "SMOOTH_COATING"): (0.0056, 0.0414),
-    ("native", "ROUGH_COATING"): (0.0075, 0.0616),
-    ("native", "SMOOTH_COATING"): (0.0070, 0.0444),
+    ("osl", "ROUGH_COATING"): (0.0061, 0.0433),
+    ("osl", "SMOOTH_COATING"): (0.0057, 0.0433),
+    ("native", "ROUGH_COATING"): (0.0077, 0.0615),
+    ("native", "SMOOTH_COATING"): (0.0071, 0.0444),
 }
 # Coats of roughness 0 (both modes are the same there): within the targets on this subset (not on
 # the full grid: max 0.084, rough copper and gold under smooth coats at 65-85 deg).

@@ -74,9 +74,10 @@ def _rough_escape(c, eta, r):
 
 def test_05_rough_coat_lets_out_less_than_a_smooth_one():
     """formulas.rough_escape: what a rough coat lets out of the light inside heading up along the refracted
-    view, against the random walk over its multiple-scattering microsurface. Measured on the fit's grid
-    (IOR 1.1-3, roughness 0.1-0.6, views 0-85 degrees): mean |error| 0.014, max 0.11, where the smooth
-    interface's 1 - F is 0.12 off on average (0.39 at IOR 3, roughness 0.6, normal view: 0.75 against 0.36)."""
+    view, against the random walk over its multiple-scattering microsurface, on points and seeds apart from the
+    fit's (test_05b): mean |error| 0.0106, max 0.034 (0.0194 / 0.109 before the second facet's escape,
+    ROUGH_ESCAPE_AGAIN), where the smooth interface's 1 - F is 0.12 off on average (0.39 at IOR 3, roughness 0.6,
+    normal view: 0.75 against 0.36)."""
     errors, smooth = [], []
     for eta in (1.1, 1.5, 2.2, 3.0):
         for r in (0.3, 0.6):
@@ -86,19 +87,39 @@ def test_05_rough_coat_lets_out_less_than_a_smooth_one():
                 model, fo = _rough_escape(c, eta, r)
                 errors.append(abs(model - walk))
                 smooth.append(abs(1.0 - fo - walk))
-    assert np.mean(errors) <= 0.025 and np.max(errors) <= 0.12, (np.mean(errors), np.max(errors))
+    assert np.mean(errors) <= 0.012 and np.max(errors) <= 0.04, (np.mean(errors), np.max(errors))
     assert np.mean(smooth) >= 3 * np.mean(errors), "the smooth interface is not what the walk does"
 
 
+def test_05b_the_second_facets_escape_is_the_fit_and_earns_its_place():
+    """formulas.ROUGH_ESCAPE_AGAIN is the least-squares fit of rough_escape to its walk (escape.rough_walk: IOR
+    1.1-3, roughness 0.1-0.6, views 0-85 degrees, 120 points): refitting does not do better. Measured: mean |error|
+    0.0117, max 0.090; without it (q0 = 0) 0.0189 / 0.106, too little let out under low-IOR rough coats (IOR 1.1,
+    roughness 0.6, 75 degrees: -0.106 -> 0.000)."""
+    walk = escape.rough_walk()
+    shipped = np.abs(escape.rough_model(None) - walk)
+    refit = np.abs(escape.rough_model(tuple(escape.fit_rough_again(walk, iterations=10))) - walk)
+    assert shipped.mean() <= 1.01 * refit.mean() + 1e-5, ("rerun python -m lama_lab.escape", shipped.mean(),
+                                                          refit.mean())
+    assert shipped.mean() <= 0.013 and shipped.max() <= 0.1, (shipped.mean(), shipped.max())
+    q0, k, p = F.ROUGH_ESCAPE_AGAIN
+    without = np.abs(escape.rough_model((0.0, k, p)) - walk)
+    assert without.mean() > shipped.mean() + 0.005, (without.mean(), shipped.mean())
+
+
 def test_06_rough_escape_limits():
-    """Smooth: exactly 1 - F. IOR 1 (no interface): everything, however rough. At normal view:
-    1 / (1 + alpha^2 (eta^2 - 1)) of 1 - F, the GGX slopes within the critical angle. Always within [0, 1]."""
+    """Smooth: exactly 1 - F. IOR 1 (no interface): everything, however rough. At normal view: the GGX slopes
+    within the critical angle, g = 1 / (1 + alpha^2 (eta^2 - 1)), of 1 - F, and of the rest the share q that a
+    second facet lets out (ROUGH_ESCAPE_AGAIN): (g + (1 - g) q) (1 - F). Always within [0, 1]."""
+    q0, k, p = F.ROUGH_ESCAPE_AGAIN
     for eta in (1.1, 1.5, 3.0):
         for c in (1.0, 0.5, 0.1, 0.0):
             t, fo = _rough_escape(c, eta, 0.0)
             assert t == pytest.approx(1.0 - fo, abs=1e-12)
         t, fo = _rough_escape(1.0, eta, 0.6)
-        assert t == pytest.approx((1.0 - fo) / (1.0 + 0.36**2 * (eta * eta - 1.0)), rel=1e-9)
+        g = 1.0 / (1.0 + 0.36**2 * (eta * eta - 1.0))
+        q = min(q0 * 0.36**p * np.exp(-k * (eta - 1.0)), 1.0)
+        assert t == pytest.approx((g + (1.0 - g) * q) * (1.0 - fo), rel=1e-9)
     for c in (1.0, 0.5, 0.01):
         assert _rough_escape(c, 1.0, 0.8)[0] == pytest.approx(1.0, abs=1e-12)
     grid = [_rough_escape(c, e, r) for c in np.linspace(0, 1, 11) for e in (1.001, 1.5, 3.0) for r in (0, 0.5, 1)]

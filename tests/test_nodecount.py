@@ -13,10 +13,11 @@ from lama_layers.core.physics.ops import FLOAT
 # rewrite, 107 after; the whole native Rough Coating 228 -> 160 (with the cheaper Fresnel and lobe energy); a rough
 # coat's light followed (its path, total reflection and trapped light's escape) 107 -> 125 and 160 -> 178, +2.5 %
 # per sample native; the light a rough top lets in at grazing leaving as trapped light (forward_share) 125 -> 134
-# and 178 -> 187; the native top's albedo at a cosine shifted in quadrature (top_albedo) 187 -> 188
+# and 178 -> 187; the native top's albedo at a cosine shifted in quadrature (top_albedo) 187 -> 188; the rough
+# coat's reflected light let out at a second facet (rough_escape's ROUGH_ESCAPE_AGAIN) 134 -> 135 and 188 -> 189
 # (docs/benchmark.md).
-BASE_WEIGHT_NODES = 134
-NATIVE_ROUGH_COATING_NODES = 188
+BASE_WEIGHT_NODES = 135
+NATIVE_ROUGH_COATING_NODES = 189
 
 
 @pytest.mark.unit

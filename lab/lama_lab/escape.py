@@ -259,6 +259,39 @@ def rough_transmission(cos_o, eta, roughness, paths=20000, seed=0):
     return float((ok & (out[:, 2] > 0)).mean())
 
 
+# The grid formulas.ROUGH_ESCAPE_AGAIN is fitted on: rough_transmission at these IORs, roughnesses and views (degrees),
+# ROUGH_PATHS paths a point, a seed per point (deterministic).
+ROUGH_IOR = (1.1, 1.3, 1.5, 2.2, 3.0)
+ROUGH_ROUGHNESS = (0.1, 0.3, 0.45, 0.6)
+ROUGH_VIEWS = (0.0, 30.0, 50.0, 65.0, 75.0, 85.0)
+ROUGH_PATHS = 4000
+
+
+def rough_points():
+    """(cos_o, eta, roughness) of the grid, (N, 3)."""
+    return np.array([(np.cos(np.radians(v)), eta, r)
+                     for eta in ROUGH_IOR for r in ROUGH_ROUGHNESS for v in ROUGH_VIEWS])
+
+
+def rough_walk():
+    """rough_transmission over rough_points(), (N,)."""
+    return np.array([rough_transmission(c, eta, r, paths=ROUGH_PATHS, seed=int(1000 * eta + 100 * r + np.degrees(
+        np.arccos(min(c, 1.0))) + 0.5)) for c, eta, r in rough_points()])
+
+
+def rough_model(again=None, points=None):
+    """formulas.rough_escape over the grid's points, with ROUGH_ESCAPE_AGAIN = again (the shipped one by default)."""
+    c, eta, r = (rough_points() if points is None else points).T
+    with patched(ROUGH_ESCAPE_AGAIN=again):
+        fo = evaluate(F.fresnel_dielectric, cos_i=c, eta=eta)
+        return np.asarray(evaluate(F.rough_escape, cos_o=c, fresnel_o=fo, eta=eta, roughness=r))
+
+
+def fit_rough_again(walk, start=None, iterations=30):
+    """Least squares (Levenberg-Marquardt) of ROUGH_ESCAPE_AGAIN to rough_walk()."""
+    return least_squares(lambda x: rough_model(x) - walk, F.ROUGH_ESCAPE_AGAIN if start is None else start, iterations)
+
+
 if __name__ == "__main__":
     t, p = table()
     print("shipped  ESCAPE_FIT =", F.ESCAPE_FIT, " (weighted RMS, mean |T err|, weighted max, mean |P err|)",
@@ -267,3 +300,9 @@ if __name__ == "__main__":
     print("refitted ESCAPE_FIT =", tuple(round(float(x), 4) for x in th), np.round(fit_error(t, p, th), 4))
     e = np.abs(weight_errors(weight_walk())).max(axis=1)
     print(f"weight walk (test_04's measure): mean {e.mean():.4f}, max {e.max():.3f}")
+    walk = rough_walk()
+    for label, again in (("shipped ", F.ROUGH_ESCAPE_AGAIN), ("refitted", tuple(round(float(x), 3) for x in
+                                                                                 fit_rough_again(walk)))):
+        e = np.abs(rough_model(again) - walk)
+        print(f"{label} ROUGH_ESCAPE_AGAIN = {again}: rough_escape against its walk mean {e.mean():.4f}, "
+              f"max {e.max():.3f}")

@@ -261,7 +261,8 @@ float lama_rough_escape(float cos_o, float fresnel_o, float eta, float roughness
     float a = r * r;
     float a2 = max(a * a, 1e-12);
     float smooth = 1.0 - clamp(fresnel_o, 0.0, 1.0);
-    return ((eta > 1.0001) * (a > 0.0)) ? (((sin_m_11 / sqrt((sin_m_11 * sin_m_11) + ((a2 * cos_m_12) * cos_m_12))) + (sin_p_14 / sqrt((sin_p_14 * sin_p_14) + ((a2 * max(cos_p_13, 0.0)) * max(cos_p_13, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_9) / (((1.0 - a2) * c2_9) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - lama_fresnel_average(max(eta, 1.0001))) * a) / (a + 0.013)) : smooth;
+    float again = min((1.061 * pow(a, 0.849)) * exp((-3.676) * (e - 1.0)), 1.0);
+    return ((eta > 1.0001) * (a > 0.0)) ? (((((sin_m_11 / sqrt((sin_m_11 * sin_m_11) + ((a2 * cos_m_12) * cos_m_12))) + (sin_p_14 / sqrt((sin_p_14 * sin_p_14) + ((a2 * max(cos_p_13, 0.0)) * max(cos_p_13, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_9) / (((1.0 - a2) * c2_9) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * (1.0 - again)) + again) * max(smooth, ((1.0 - lama_fresnel_average(max(eta, 1.0001))) * a) / (a + 0.013)) : smooth;
 }
 
 // Of the lobe a glossy base of this roughness reflects under a coat of relative IOR eta >= 1, seen at
@@ -351,7 +352,7 @@ float lama_forward_share(float fresnel_o, float eta, float roughness)
     float r0 = (max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0);
     float f0 = r0 * r0;
     float rise = fresnel_o - f0;
-    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 1.0)) * clamp((max(eta, 1.0) - 1.0) / 0.42, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8546 * pow(a, 1.6558))))) - (rise * (s5 / (1.0 + (0.8546 * pow(a, 1.6558))))), 1e-06);
+    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 1.0)) * clamp((max(eta, 1.0) - 1.0) / 0.39, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8546 * pow(a, 1.6558))))) - (rise * (s5 / (1.0 + (0.8546 * pow(a, 1.6558))))), 1e-06);
 }
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
@@ -411,7 +412,8 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     float a = r * r;
     float a2 = max(a * a, 1e-12);
     float smooth = 1.0 - clamp(F, 0.0, 1.0);
-    float through = ((e > 1.0001) * (a > 0.0)) ? (((sin_m_26 / sqrt((sin_m_26 * sin_m_26) + ((a2 * cos_m_27) * cos_m_27))) + (sin_p_29 / sqrt((sin_p_29 * sin_p_29) + ((a2 * max(cos_p_28, 0.0)) * max(cos_p_28, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_24) / (((1.0 - a2) * c2_24) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * max(smooth, ((1.0 - f_avg) * a) / (a + 0.013)) : smooth;
+    float again = min((1.061 * pow(a, 0.849)) * exp((-3.676) * (e_2 - 1.0)), 1.0);
+    float through = ((e > 1.0001) * (a > 0.0)) ? (((((sin_m_26 / sqrt((sin_m_26 * sin_m_26) + ((a2 * cos_m_27) * cos_m_27))) + (sin_p_29 / sqrt((sin_p_29 * sin_p_29) + ((a2 * max(cos_p_28, 0.0)) * max(cos_p_28, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_24) / (((1.0 - a2) * c2_24) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * (1.0 - again)) + again) * max(smooth, ((1.0 - f_avg) * a) / (a + 0.013)) : smooth;
     float a_2 = lama_alpha(r_b);
     float sa2 = (0.99221521 * a_2) * a_2;
     float w_m = 1.0 + cos_m_27;
@@ -560,7 +562,7 @@ void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fres
 {
     float eta_coat = lama_coat_eta(top_ior, outside_ior);
     float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
-    float f = clamp(base_floor, 0.0, 1.0) * pow(eta_coat, -0.123);
+    float f = clamp(base_floor, 0.0, 1.0) * pow(eta_coat, -0.12);
     color weight_36;
     color share_37;
     color beyond_38;

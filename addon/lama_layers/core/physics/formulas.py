@@ -314,8 +314,11 @@ def _in_cone(o, view, roughness, eta):
 
 
 # The rough interface's transmission from inside: facets tilted beyond the critical angle reflect
-# what a smooth one would let out; at grazing those tilted toward the ray still do (rough_escape).
+# what a smooth one would let out; at grazing those tilted toward the ray still do (rough_escape). ROUGH_ESCAPE_AGAIN
+# = (q0, k, p): the share of what those facets reflect that leaves through another, q0 alpha^p exp(-k (eta - 1)),
+# fitted to the walk over the microsurface (lab/lama_lab/escape.py: fit_rough_again).
 ROUGH_ESCAPE_FLOOR = 0.013
+ROUGH_ESCAPE_AGAIN = (1.061, 3.676, 0.849)
 
 
 @formula
@@ -338,10 +341,14 @@ def _rough_escape(o, view, fresnel_o, eta, roughness, f_avg):
     critical angle; all as eta -> 1, where no facet reflects); those that do let out 1 - F, or toward grazing,
     where they face the ray more squarely than the surface, (1 - F_avg) alpha / (alpha + ROUGH_ESCAPE_FLOOR).
     g(tan A) = sin A / sqrt(sin^2 A + alpha^2 cos^2 A), and g(cot theta')^2 = (eta^2 - 1 + cos_o^2) /
-    (eta^2 - 1 + alpha^2 + (1 - alpha^2) cos_o^2). Against a random walk over a multiple-scattering GGX
-    microsurface (escape.rough_transmission in lab/lama_lab/escape.py: IOR 1.1-3, roughness 0.1-0.6, views 0-85
-    degrees): mean |error| 0.014, max 0.11 (IOR 1.1, roughness 0.6), where the smooth 1 - F is 0.12 off on
-    average. What it keeps is reflected back toward the base."""
+    (eta^2 - 1 + alpha^2 + (1 - alpha^2) cos_o^2). What the tilted facets reflect goes on along the surface and
+    meets another facet; under a low-IOR coat, whose critical angle is wide, most of it leaves through that one: of
+    the share 1 - facets, q = min(q0 alpha^p exp(-k (eta - 1)), 1) leaves as the rest does (ROUGH_ESCAPE_AGAIN; 0.36
+    at IOR 1.1 and roughness 0.6, 0.13 at roughness 0.3, 0.06 at IOR 1.5 and roughness 0.6). Against a random walk
+    over a multiple-scattering GGX microsurface (escape.rough_transmission in lab/lama_lab/escape.py: IOR 1.1-3,
+    roughness 0.1-0.6, views 0-85 degrees): mean |error| 0.012, max 0.09, where without q it is 0.019 / 0.11 (0.106
+    too little at IOR 1.1, roughness 0.6, 75 degrees) and the smooth 1 - F 0.12 off on average. What it keeps is
+    reflected back toward the base."""
     c2, _st, sin_m, cos_m, cos_p, sin_p = view
     e = o.let("e", o.max(eta, 1.0 + ETA_EPS))
     e2m1 = o.let("e2m1", (e - 1.0) * (e + 1.0))
@@ -355,8 +362,10 @@ def _rough_escape(o, view, fresnel_o, eta, roughness, f_avg):
     facets = (g_minus + g_plus) / (visible * o.sqrt(1.0 + a2 * e2m1))
     smooth = o.let("smooth", 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
     through = o.max(smooth, (1.0 - f_avg) * a / (a + ROUGH_ESCAPE_FLOOR))
+    q0, k, p = ROUGH_ESCAPE_AGAIN
+    again = o.let("again", o.min(q0 * o.pow(a, p) * o.exp(-k * (e - 1.0)), 1.0))  # constant for a constant coat
     # a smooth coat (or none) takes 1 - F as it is: what facets * through comes to there, without its nodes
-    return o.select(o.gt(eta, 1.0 + ETA_EPS) * o.gt(a, 0.0), facets * through, smooth)
+    return o.select(o.gt(eta, 1.0 + ETA_EPS) * o.gt(a, 0.0), o.fma(facets, 1.0 - again, again) * through, smooth)
 
 
 @formula(outputs=("inside", "direct"))
@@ -631,7 +640,7 @@ def mirror_view(o, cos_o: FLOAT, fresnel_o: FLOAT, incoming: VECTOR, geometric_n
 
 # The top's scattering a base's escape is taken with: the floor's roughness times eta^-SCATTER_INSIDE (base_weight),
 # fitted through the chain with FORWARD_ETA (lab/lama_lab/escape_chain.py: fit_rough).
-SCATTER_INSIDE = 0.123
+SCATTER_INSIDE = 0.120
 
 
 @formula(outputs=("weight", "trapped_share", "beyond_tint"))
@@ -1085,7 +1094,7 @@ def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
 # FORWARD_ETA (at most 1), how far beyond the cone's edge the forward light lies, fitted through the chain with
 # SCATTER_INSIDE (escape_chain.fit_rough).
 FORWARD_SPREAD = 1.0
-FORWARD_ETA = 0.42
+FORWARD_ETA = 0.39
 
 
 @formula
