@@ -267,21 +267,25 @@ ROUGH_VIEWS = (0.0, 30.0, 50.0, 65.0, 75.0, 85.0)
 ROUGH_PATHS = 4000
 
 
+def _rough_grid():
+    """(view in degrees, eta, roughness) of the grid, in its order."""
+    return [(v, eta, r) for eta in ROUGH_IOR for r in ROUGH_ROUGHNESS for v in ROUGH_VIEWS]
+
+
 def rough_points():
     """(cos_o, eta, roughness) of the grid, (N, 3)."""
-    return np.array([(np.cos(np.radians(v)), eta, r)
-                     for eta in ROUGH_IOR for r in ROUGH_ROUGHNESS for v in ROUGH_VIEWS])
+    return np.array([(np.cos(np.radians(v)), eta, r) for v, eta, r in _rough_grid()])
 
 
 def rough_walk():
     """rough_transmission over rough_points(), (N,)."""
-    return np.array([rough_transmission(c, eta, r, paths=ROUGH_PATHS, seed=int(1000 * eta + 100 * r + np.degrees(
-        np.arccos(min(c, 1.0))) + 0.5)) for c, eta, r in rough_points()])
+    return np.array([rough_transmission(np.cos(np.radians(v)), eta, r, paths=ROUGH_PATHS,
+                                        seed=int(1000 * eta + 100 * r + v + 0.5)) for v, eta, r in _rough_grid()])
 
 
-def rough_model(again=None, points=None):
+def rough_model(again=None):
     """formulas.rough_escape over the grid's points, with ROUGH_ESCAPE_AGAIN = again (the shipped one by default)."""
-    c, eta, r = (rough_points() if points is None else points).T
+    c, eta, r = rough_points().T
     with patched(ROUGH_ESCAPE_AGAIN=again):
         fo = evaluate(F.fresnel_dielectric, cos_i=c, eta=eta)
         return np.asarray(evaluate(F.rough_escape, cos_o=c, fresnel_o=fo, eta=eta, roughness=r))

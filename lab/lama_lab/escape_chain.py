@@ -268,8 +268,10 @@ if __name__ == "__main__":
         write_rough_grid()
         sys.exit()
     if "rough-fit" in sys.argv:
-        for label, terms in (("shipped ", rough_terms()), ("refitted", tuple(round(float(x), 4) for x in fit_rough()))):
-            grid, tab = rough_errors(terms)
+        walk, table = rough_grid(), S.reference_table()
+        refit = tuple(round(float(x), 4) for x in fit_rough(walk=walk, table=table))
+        for label, terms in (("shipped ", rough_terms()), ("refitted", refit)):
+            grid, tab = rough_errors(terms, walk, table)
             print(f"{label} {dict(zip(ROUGH_TERMS, terms, strict=True))}: grid mean / 0-75 / max",
                   np.round(summary(grid), 4), " table", np.round(summary(tab), 4))
         sys.exit()
