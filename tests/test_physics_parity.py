@@ -121,6 +121,9 @@ DOMAINS = {
     "fresnel_drawn": lambda n: _colors(n),
     "tint": lambda n: _colors(n),
     "coat_tint": lambda n: _colors(n),
+    # one-way transmittances at normal incidence (black absorption included)
+    "coat_transmittance": lambda n: _colors(n),
+    "transmittance": lambda n: _colors(n, extremes=((0, 0, 0), (1, 1, 1), (1e-7, 0.5, 1.0))),
     "reflection_tint": lambda n: _colors(n, extremes=((1, 1, 1), (0, 0, 0), (0.2, 0.5, 1.0))),
     "transmission_tint": lambda n: _colors(n),
     # a metal's artistic reflectivity: up to 0.97 (silver); toward the 0.99 clamp n = (1 + sqrt r) / (1 - sqrt r)

@@ -31,6 +31,26 @@ def fresnel_conductor(cos_theta, n, k):
     return (np.abs(r_s) ** 2 + np.abs(r_p) ** 2) / 2.0
 
 
+def _coated_lambert_exchange(eta, absorption_color, thickness_over_radius, n):
+    """E_out and R_in of coated_lambert_albedo (per channel), by the midpoint rule over the cosines inside."""
+    c = np.clip(np.asarray(absorption_color, float), 1e-12, 1.0)
+    mu = (np.arange(n) + 0.5) / n  # cosines inside the coat
+    tau = np.power(c, thickness_over_radius / mu[:, None])  # (n, 3)
+    f_int = fresnel(mu, np.full(n, 1.0 / eta))[:, None]  # from inside: relative IOR 1/eta, TIR -> 1
+    e_out = np.sum(2 * mu[:, None] * tau * (1 - f_int), axis=0) / n
+    r_in = np.sum(2 * mu[:, None] * tau * tau * f_int, axis=0) / n
+    return e_out, r_in
+
+
+def _through_coat(cos_o, eta, absorption_color, thickness_over_radius):
+    """(1 - F(mu_o)) tau(mu_o'): what crosses the coat once along a direction at cos_o outside, (..., 3)."""
+    cos_o = np.asarray(cos_o, float)
+    c = np.clip(np.asarray(absorption_color, float), 1e-12, 1.0)
+    f = fresnel(cos_o, np.full(cos_o.shape, eta))[..., None]
+    mu_t = evaluate(F.refracted_cos, cos_o=cos_o, eta=np.full(cos_o.shape, eta))[..., None]
+    return (1 - f) * np.power(c, thickness_over_radius / mu_t)
+
+
 def coated_lambert_albedo(cos_o, eta, rho, absorption_color=(1, 1, 1), thickness_over_radius=0.0, n=2048):
     """Exact directional albedo of a smooth dielectric coat (relative IOR eta) with per-channel absorption
     over a Lambertian of albedo rho, all bounces (the thin-layer limit of Weidlich & Wilkie / pbrt's
@@ -41,14 +61,22 @@ def coated_lambert_albedo(cos_o, eta, rho, absorption_color=(1, 1, 1), thickness
 
     tau(mu') = c^(d / R / mu'). Shape (..., 3)."""
     cos_o = np.asarray(cos_o, float)
-    c = np.clip(np.asarray(absorption_color, float), 1e-12, 1.0)
     rho = np.asarray(rho, float) * np.ones(3)
-    mu = (np.arange(n) + 0.5) / n  # cosines inside the coat
-    tau = np.power(c, thickness_over_radius / mu[:, None])  # (n, 3)
-    f_int = fresnel(mu, np.full(n, 1.0 / eta))[:, None]  # from inside: relative IOR 1/eta, TIR -> 1
-    e_out = np.sum(2 * mu[:, None] * tau * (1 - f_int), axis=0) / n
-    r_in = np.sum(2 * mu[:, None] * tau * tau * f_int, axis=0) / n
+    e_out, r_in = _coated_lambert_exchange(eta, absorption_color, thickness_over_radius, n)
     f = fresnel(cos_o, np.full(cos_o.shape, eta))[..., None]
-    mu_t = evaluate(F.refracted_cos, cos_o=cos_o, eta=np.full(cos_o.shape, eta))[..., None]
-    tau_o = np.power(c, thickness_over_radius / mu_t)
-    return f + (1 - f) * tau_o * rho * e_out / (1 - rho * r_in)
+    return f + _through_coat(cos_o, eta, absorption_color, thickness_over_radius) * rho * e_out / (1 - rho * r_in)
+
+
+def coated_lambert_brdf(cos_i, cos_o, eta, rho, absorption_color=(1, 1, 1), thickness_over_radius=0.0, n=2048):
+    """The same layer's BRDF without the coat's own reflection (the base's light), reciprocal in the light and the
+    view:
+
+        f = T(mu_i) T(mu_o) rho / (pi eta^2 (1 - rho R_in)),   T(mu) = (1 - F(mu)) tau(mu'),
+
+    whose integral over the light, cosine-weighted, is coated_lambert_albedo's second term (mu_i dmu_i = eta^2
+    mu' dmu' turns the outside cosines into those inside). Shape (..., 3) for cos_i and cos_o broadcast."""
+    rho = np.asarray(rho, float) * np.ones(3)
+    _e_out, r_in = _coated_lambert_exchange(eta, absorption_color, thickness_over_radius, n)
+    t_i = _through_coat(cos_i, eta, absorption_color, thickness_over_radius)
+    t_o = _through_coat(cos_o, eta, absorption_color, thickness_over_radius)
+    return t_i * t_o * rho / (np.pi * eta * eta * (1 - rho * r_in))

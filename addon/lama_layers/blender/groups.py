@@ -613,20 +613,24 @@ def _build_layer(tree, kind="layer"):
             top.outputs["absorption_color"], top.outputs["absorption_radius"], thickness, base.outputs["roughness"],
             scatter, base.outputs["is_diffuse"], albedo, trapped_albedo, top.outputs["roughness"]], -400, y - 300,
             label="base weight")
+        transmittance = b.formula(F.below_transmittance, [
+            s["coat_transmittance"], coating, mix, top.outputs["absorption_color"], top.outputs["absorption_radius"],
+            thickness], -400, y - 100, label="transmittance below")
         tint = b.node("ShaderNodeVectorMath", -150, y - 300, operation="MULTIPLY", label="base tint")
         b.links.new(s["coat_tint"], tint.inputs[0])
         b.links.new(weight, tint.inputs[1])
         below = evaluate(b, base.outputs[child], 200, y, {
             "outside_ior": ior, "roughness_floor": floor, "scatter_floor": scatter, "view_eta": view_eta,
-            "above_normal": above,
-            "coated": coated, "coat_tint": tint.outputs[0], "trapped_share": share, "beyond_tint": beyond,
-            "as_top": s["as_top"], "top_weight": s["top_weight"], "below": s["below"]}, label="base under the top")
+            "above_normal": above, "coated": coated, "coat_tint": tint.outputs[0], "trapped_share": share,
+            "beyond_tint": beyond, "coat_transmittance": transmittance, "as_top": s["as_top"],
+            "top_weight": s["top_weight"], "below": s["below"]}, label="base under the top")
         top_weight = b.math("MULTIPLY", mix, s["top_weight"], 400, y + 300)
         result = evaluate(b, top.outputs[child], 800, y + 200, {
             "outside_ior": s["outside_ior"], "roughness_floor": s["roughness_floor"],
             "scatter_floor": s["scatter_floor"], "view_eta": s["view_eta"],
             "above_normal": s["above_normal"], "coated": s["coated"], "coat_tint": s["coat_tint"],
-            "trapped_share": s["trapped_share"], "beyond_tint": s["beyond_tint"], "as_top": 1.0,
+            "trapped_share": s["trapped_share"], "beyond_tint": s["beyond_tint"],
+            "coat_transmittance": s["coat_transmittance"], "as_top": 1.0,
             "top_weight": top_weight, "below": below}, label="top, over the base")
         b.links.new(result, cout.inputs["bsdf"])
         builds[protocol.build_name(depth)] = cout.outputs[0]

@@ -30,9 +30,9 @@ Bump VERSION whenever a field is added, removed, renamed or retyped.
 
 from dataclasses import dataclass
 
-# 7: beyond_tint, scatter_floor; 6: trapped_share; 5: surface_ior; 4: conductor_n, conductor_k;
+# 8: coat_transmittance; 7: beyond_tint, scatter_floor; 6: trapped_share; 5: surface_ior; 4: conductor_n, conductor_k;
 # 3: depth-indexed builds, coat_tint and coated, plain node groups
-VERSION = 7
+VERSION = 8
 DEPTH = 8
 
 
@@ -69,6 +69,9 @@ BUILD_INPUTS = (
           "Colour, over coat_tint, the coats above put on light this material sends beyond the escape cone of the "
           "coat directly above: it leaves only as trapped light (formulas.base_weight; a dielectric's total "
           "reflection under a rough denser coat).", "color"),
+    Field("coat_transmittance", "VECTOR", (1.0, 1.0, 1.0),
+          "One-way transmittance at normal incidence of the coats above (1 = clear): what the light meets on its "
+          "way down, which a diffuse base under them takes at each light direction (formulas.light_ramp).", "color"),
     Field("as_top", "FLOAT", 0.0, "1 when evaluated as the top of a layer: return the lobes seen above over `below`."),
     Field("top_weight", "FLOAT", 1.0, "Coverage of this material when evaluated as a top (the layer's topMix)."),
     Field("below", "SHADER", None, "When as_top = 1: the complete shader under this material."),

@@ -574,6 +574,61 @@ void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fres
     beyond_tint_out = max((m < 1.0) ? mix(color(1.0), beyond_38, m) : beyond_38, 0.0) / max(weight, 1e-06);
 }
 
+// The one-way transmittance at normal incidence of the coats above a layer's base: those above the layer
+// (coat_transmittance, the situation's) times its own top's absorption_color^(thickness / absorption_radius),
+// blended toward 1 by coverage as the weight is (1 in Fresnel Blend, which evaluates the base as if the top were
+// absent). What light_ramp takes the light's absorption on its way down from.
+color lama_below_transmittance(color coat_transmittance, float coating, float top_mix, color absorption_color, float absorption_radius, float thickness)
+{
+    return clamp(coat_transmittance, 0.0, 1.0) * mix(color(1.0), lama_transmittance(absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06)), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
+}
+
+// What of light arriving at cos_i outside reaches a diffuse base under coats of relative IOR eta >= 1 and
+// one-way transmittance `transmittance` at normal incidence, relative to light at normal incidence's path:
+// (1 - F(cos_i, eta)) transmittance^(1 / mu' - 1), mu' the refracted cosine (refracted_cos). The coated diffuse's
+// BRDF is reciprocal, f = T(mu_i) T(mu_o) rho / (pi eta^2 (1 - rho R_in)) in the thin-layer model (Weidlich &
+// Wilkie 2007; exact.coated_lambert_albedo integrates it), so the light side has the view side's angular
+// dependence; a Lambert closure weighted by the view alone spreads it evenly over the light's directions. The
+// relative path keeps the shape finite for a black absorption (the light at normal incidence then carries it).
+color lama_light_side(float cos_i, float eta, color transmittance)
+{
+    float c = clamp(cos_i, 0.0, 1.0);
+    return (1.0 - lama_fresnel_dielectric(c, max(eta, 1.0))) * pow(clamp(transmittance, 1e-06, 1.0), (1.0 / lama_refracted_cos(c, eta)) - 1.0);
+}
+
+// The colours of Cycles' diffuse_ramp (LIGHT_RAMP_SIZE of them, at the light's cosines j / 7) that draw a
+// diffuse base under coats of relative IOR eta and one-way transmittance `transmittance` (below_transmittance)
+// with the light side's angular dependence: mu light_side(mu), scaled so that the ramp's albedo is exactly 1
+// per channel (the trapezoid rule over its nodes; the closure's own weight, the view side's, keeps the energy).
+// Exactly Lambert (the colour mu) without an interface or absorption.
+void lama_light_ramp(float eta, color transmittance, output color c0_out, output color c1_out, output color c2_out, output color c3_out, output color c4_out, output color c5_out, output color c6_out, output color c7_out)
+{
+    color h1 = 0.14285714285714285 * lama_light_side(0.14285714285714285, eta, transmittance);
+    color h2 = 0.2857142857142857 * lama_light_side(0.2857142857142857, eta, transmittance);
+    color h3 = 0.42857142857142855 * lama_light_side(0.42857142857142855, eta, transmittance);
+    color h4 = 0.5714285714285714 * lama_light_side(0.5714285714285714, eta, transmittance);
+    color h5 = 0.7142857142857143 * lama_light_side(0.7142857142857143, eta, transmittance);
+    color h6 = 0.8571428571428571 * lama_light_side(0.8571428571428571, eta, transmittance);
+    color h7 = lama_light_side(1.0, eta, transmittance);
+    color scale = 3.5 / max(((((((h7 * 0.5) + h1) + h2) + h3) + h4) + h5) + h6, 1e-09);
+    c0_out = color(0.0);
+    c1_out = h1 * scale;
+    c2_out = h2 * scale;
+    c3_out = h3 * scale;
+    c4_out = h4 * scale;
+    c5_out = h5 * scale;
+    c6_out = h6 * scale;
+    c7_out = h7 * scale;
+}
+
+// How much of a diffuse base of this roughness (its own, or the floor a rough coat raises it to) is drawn with
+// light_ramp rather than its Oren-Nayar lobe: 1 up to LIGHT_RAMP_ROUGHNESS[0], 0 from [1], linear between; 0 where
+// it is not under a coat (coated = 0: nothing above changes its light side).
+float lama_light_ramp_share(float roughness, float coated)
+{
+    return clamp((0.5 - roughness) * 5.0, 0.0, 1.0) * (coated > 0.5);
+}
+
 // Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
 // the layer above must trap the diffuse light it sends up as it would a bare diffuse's).
 float lama_layer_roughness(float top_roughness, float base_roughness, float base_is_diffuse)

@@ -22,6 +22,8 @@
         string help = "Share of this material's light that the coat directly above returns to it, so that it leaves after further bounces, in a wider lobe (formulas.base_weight; a conductor draws it so)." ]], \
     color beyond_tint = color(1.0, 1.0, 1.0) [[ string label = "Beyond Tint", string page = "Situation", \
         string help = "Colour, over coat_tint, the coats above put on light this material sends beyond the escape cone of the coat directly above: it leaves only as trapped light (formulas.base_weight; a dielectric's total reflection under a rough denser coat)." ]], \
+    color coat_transmittance = color(1.0, 1.0, 1.0) [[ string label = "Coat Transmittance", string page = "Situation", \
+        string help = "One-way transmittance at normal incidence of the coats above (1 = clear): what the light meets on its way down, which a diffuse base under them takes at each light direction (formulas.light_ramp)." ]], \
     float as_top = 0.0 [[ string label = "As Top", string page = "Situation", \
         string help = "1 when evaluated as the top of a layer: return the lobes seen above over `below`." ]], \
     float top_weight = 1.0 [[ string label = "Top Weight", string page = "Situation", \

@@ -681,6 +681,70 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
 
 
 @formula
+def below_transmittance(o, coat_transmittance: COLOR, coating: FLOAT, top_mix: FLOAT, absorption_color: COLOR,
+                        absorption_radius: FLOAT, thickness: FLOAT) -> COLOR:
+    """The one-way transmittance at normal incidence of the coats above a layer's base: those above the layer
+    (coat_transmittance, the situation's) times its own top's absorption_color^(thickness / absorption_radius),
+    blended toward 1 by coverage as the weight is (1 in Fresnel Blend, which evaluates the base as if the top were
+    absent). What light_ramp takes the light's absorption on its way down from."""
+    m = o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0)
+    own = transmittance(o, absorption_color, o.max(thickness, 0.0) / o.max(absorption_radius, 1e-6))
+    return o.clamp(coat_transmittance, 0.0, 1.0) * o.mix(o.color(1.0), own, m)
+
+
+# Cycles' diffuse_ramp closure (OSL only; kernel/closure/bsdf_diffuse_ramp.h): a Lambert lobe whose colour is a
+# function of the light's cosine, given at LIGHT_RAMP_SIZE cosines 0, 1/7, ..., 1 and linear between; it evaluates
+# colour(cos) / pi, the cosine included. Its albedo is 2 * the integral of the colour over the cosine, which for a
+# piecewise-linear colour the trapezoid rule gives exactly.
+LIGHT_RAMP_SIZE = 8
+# A rough diffuse base's own light-dependent shape (Oren-Nayar) is not a function of the light's cosine alone, so no
+# ramp carries it: under a coat a diffuse of roughness up to the first value draws the ramp, from the second its
+# Oren-Nayar lobe, mixed linearly between (light_ramp_share). Oren-Nayar at roughness 0.3 (sigma 0.045) is within
+# about 1 % of Lambert, the coat's light side 5-17 % (IOR 1.5).
+LIGHT_RAMP_ROUGHNESS = (0.3, 0.5)
+
+
+@formula
+def light_side(o, cos_i: FLOAT, eta: FLOAT, transmittance: COLOR) -> COLOR:
+    """What of light arriving at cos_i outside reaches a diffuse base under coats of relative IOR eta >= 1 and
+    one-way transmittance `transmittance` at normal incidence, relative to light at normal incidence's path:
+    (1 - F(cos_i, eta)) transmittance^(1 / mu' - 1), mu' the refracted cosine (refracted_cos). The coated diffuse's
+    BRDF is reciprocal, f = T(mu_i) T(mu_o) rho / (pi eta^2 (1 - rho R_in)) in the thin-layer model (Weidlich &
+    Wilkie 2007; exact.coated_lambert_albedo integrates it), so the light side has the view side's angular
+    dependence; a Lambert closure weighted by the view alone spreads it evenly over the light's directions. The
+    relative path keeps the shape finite for a black absorption (the light at normal incidence then carries it)."""
+    c = o.let("c", o.clamp(cos_i, 0.0, 1.0))
+    t = o.clamp(transmittance, 1e-6, 1.0)
+    path = 1.0 / refracted_cos(o, c, eta) - 1.0  # >= 0: refracted_cos keeps cos_i >= 1e-4
+    return (1.0 - fresnel_dielectric(o, c, o.max(eta, 1.0))) * o.pow(t, path)
+
+
+@formula(outputs=tuple(f"c{j}" for j in range(LIGHT_RAMP_SIZE)))
+def light_ramp(o, eta: FLOAT, transmittance: COLOR) -> (COLOR,) * LIGHT_RAMP_SIZE:
+    """The colours of Cycles' diffuse_ramp (LIGHT_RAMP_SIZE of them, at the light's cosines j / 7) that draw a
+    diffuse base under coats of relative IOR eta and one-way transmittance `transmittance` (below_transmittance)
+    with the light side's angular dependence: mu light_side(mu), scaled so that the ramp's albedo is exactly 1
+    per channel (the trapezoid rule over its nodes; the closure's own weight, the view side's, keeps the energy).
+    Exactly Lambert (the colour mu) without an interface or absorption."""
+    n = LIGHT_RAMP_SIZE - 1
+    h = [o.let(f"h{j}", (j / n) * light_side(o, j / n, eta, transmittance)) for j in range(1, n + 1)]
+    total = h[-1] * 0.5
+    for x in h[:-1]:
+        total = total + x
+    scale = o.let("scale", (0.5 * n) / o.max(total, 1e-9))  # albedo 2 (total / n) = 1; total >= h_n / 2 > 0
+    return (o.color(0.0), *(x * scale for x in h))
+
+
+@formula
+def light_ramp_share(o, roughness: FLOAT, coated: FLOAT) -> FLOAT:
+    """How much of a diffuse base of this roughness (its own, or the floor a rough coat raises it to) is drawn with
+    light_ramp rather than its Oren-Nayar lobe: 1 up to LIGHT_RAMP_ROUGHNESS[0], 0 from [1], linear between; 0 where
+    it is not under a coat (coated = 0: nothing above changes its light side)."""
+    lo, hi = LIGHT_RAMP_ROUGHNESS
+    return o.clamp((hi - roughness) * (1.0 / (hi - lo)), 0.0, 1.0) * o.gt(coated, 0.5)
+
+
+@formula
 def layer_roughness(o, top_roughness: FLOAT, base_roughness: FLOAT, base_is_diffuse: FLOAT) -> FLOAT:
     """Roughness a layer reports to the layer above: the roughest of its levels (1 over a diffuse:
     the layer above must trap the diffuse light it sends up as it would a bare diffuse's)."""
