@@ -710,7 +710,7 @@ def light_side(o, cos_i: FLOAT, eta: FLOAT, transmittance: COLOR) -> COLOR:
     one-way transmittance `transmittance` at normal incidence, relative to light at normal incidence's path:
     (1 - F(cos_i, eta)) transmittance^(1 / mu' - 1), mu' the refracted cosine (refracted_cos). The coated diffuse's
     BRDF is reciprocal, f = T(mu_i) T(mu_o) rho / (pi eta^2 (1 - rho R_in)) in the thin-layer model (Weidlich &
-    Wilkie 2007; exact.coated_lambert_albedo integrates it), so the light side has the view side's angular
+    Wilkie 2007; lab/lama_lab/exact.py: coated_lambert_brdf), so the light side has the view side's angular
     dependence; a Lambert closure weighted by the view alone spreads it evenly over the light's directions. The
     relative path keeps the shape finite for a black absorption (the light at normal incidence then carries it)."""
     c = o.let("c", o.clamp(cos_i, 0.0, 1.0))
