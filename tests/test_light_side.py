@@ -28,6 +28,16 @@ def _ramp_albedo(ramp):
     return 2.0 * (ramp[1:-1].sum(axis=0) + 0.5 * (ramp[0] + ramp[-1])) / N
 
 
+def _view_side(cos_o, eta, rho, c, x):
+    """The layer's coated diffuse as a view-only Lambert draws it, (1 - F(mu_o)) rho w(mu_o) / pi (w = base_weight
+    under a smooth coat), (views, RGB): the light side spread evenly, what light_ramp redistributes."""
+    cos_o = np.atleast_1d(np.asarray(cos_o, float))
+    w = R.base_weight("SMOOTH_COATING", cos_o, top_ior=eta, absorption_color=c, absorption_radius=1.0,
+                      top_thickness=x, base_roughness=1.0, base_is_diffuse=True, base_albedo=rho)
+    fo = exact.fresnel(cos_o, np.full(cos_o.shape, eta))[:, None]
+    return (1.0 - fo) * np.asarray(rho, float) * w / math.pi
+
+
 @pytest.mark.unit
 def test_01_the_ramp_keeps_the_albedo_and_is_lambert_without_a_coat():
     np.testing.assert_allclose(_ramp(1.0, (1.0, 1.0, 1.0)), NODES[:, None] * np.ones(3), atol=1e-12)
@@ -60,13 +70,9 @@ def test_02_the_coated_diffuse_brdf_is_the_thin_layer_models():
             ramp = _ramp(eta, t)
             new, old = [], []
             for mo in (1.0, 0.7, 0.4, 0.15):
-                fo = exact.fresnel(np.array(mo), np.array(eta))
-                w = R.base_weight("SMOOTH_COATING", np.array([mo]), top_ior=eta, absorption_color=c,
-                                  absorption_radius=1.0, top_thickness=x, base_roughness=1.0, base_is_diffuse=True,
-                                  base_albedo=rho)[0]
                 mi = NODES[1:]
                 truth = exact.coated_lambert_brdf(mi, np.full(mi.shape, mo), eta, rho, c, x)
-                view_side = (1.0 - fo) * rho * w / math.pi
+                view_side = _view_side(mo, eta, rho, c, x)[0]
                 new.append(view_side * ramp[1:] / mi[:, None] / truth - 1.0)
                 old.append(view_side / truth - 1.0)
             assert np.abs(new).max() < levels[x], (eta, x, np.abs(new).max())
@@ -136,8 +142,5 @@ def test_05_rendered_a_coated_diffuse_follows_the_reciprocal_brdf(scene, tmp_pat
     assert np.all(rendered[:, 0] > 0.05), rendered  # lit, not black
     np.testing.assert_allclose(rendered, truth, rtol=0.015)  # measured: within 0.8 %
     # what the view-only Lambert would render: the same albedo per view, spread evenly over the light
-    w = R.base_weight("SMOOTH_COATING", np.cos(views), top_ior=eta, absorption_color=c, absorption_radius=1.0,
-                      top_thickness=x, base_roughness=1.0, base_is_diffuse=True, base_albedo=rho)
-    fo = exact.fresnel(np.cos(views), np.full(views.shape, eta))[:, None]
-    lambert = (1.0 - fo) * np.array(rho) * w / math.pi * (strength * np.cos(views))[:, None]
+    lambert = _view_side(np.cos(views), eta, rho, c, x) * (strength * np.cos(views))[:, None]
     assert np.abs(lambert / truth - 1.0).max() > 0.15  # measured: 0.83-1.30 of it

@@ -580,7 +580,8 @@ void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fres
 // absent). What light_ramp takes the light's absorption on its way down from.
 color lama_below_transmittance(color coat_transmittance, float coating, float top_mix, color absorption_color, float absorption_radius, float thickness)
 {
-    return clamp(coat_transmittance, 0.0, 1.0) * mix(color(1.0), lama_transmittance(absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06)), clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0));
+    float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
+    return clamp(coat_transmittance, 0.0, 1.0) * mix(color(1.0), lama_transmittance(absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06)), m);
 }
 
 // What of light arriving at cos_i outside reaches a diffuse base under coats of relative IOR eta >= 1 and

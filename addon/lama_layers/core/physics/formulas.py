@@ -583,6 +583,12 @@ def _floor_ratio(o, eta):
     return o.min(o.sqrt(o.max((eta - 1.0) * 0.7071067811865476, 0.0)), 1.0)
 
 
+def _coverage(o, top_mix, coating):
+    """m: how much of the base a coating top covers (topMix in Rough and Smooth Coating, 0 in Fresnel Blend, which
+    evaluates the base as if the top were absent); the base's situation, weight and transmittance blend by it."""
+    return o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
+
+
 @formula(outputs=("outside_ior", "roughness_floor", "view_eta", "above_normal", "coated", "scatter_floor"))
 def base_situation(o, coating: FLOAT, rough: FLOAT, top_mix: FLOAT, outside_ior: FLOAT, roughness_floor: FLOAT,
                    view_eta: FLOAT, above_normal: VECTOR, coated: FLOAT, top_ior: FLOAT, top_roughness: FLOAT,
@@ -598,7 +604,7 @@ def base_situation(o, coating: FLOAT, rough: FLOAT, top_mix: FLOAT, outside_ior:
     top's spread of the light it lets through does to the light's energy (base_weight, tir_share).
     coated says the base is under a coat that does something -- an interface or absorption -- so its
     tint varies with the view (the native conductor then leaves Cycles' exact closure)."""
-    m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
+    m = _coverage(o, top_mix, coating)
     eta = o.let("eta", top_ior / o.max(outside_ior, 1e-4))
     below_ior = o.fma(top_ior - outside_ior, m, outside_ior)
     below_view_eta = view_eta * o.fma(eta - 1.0, m, 1.0)
@@ -671,7 +677,7 @@ def base_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel_mi
     r_b = o.sqrt(o.sqrt(r * r * r * r + f * f * f * f))
     w, share, beyond = coating_weight(o, cos_o, fresnel_o, cos_mirror, fresnel_mirror, e, absorption_color,
                                       absorption_radius, thickness, r_b, base_albedo, trapped_albedo, top_roughness)
-    m = o.let("m", o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0))
+    m = _coverage(o, top_mix, coating)
     weight = o.let("weight", o.mix(o.color(1.0), w, m))
     # fully covered (m = 1, a constant in most materials) the share is coating_weight's as it is: no nodes
     partial = o.lt(m, 1.0)
@@ -687,7 +693,7 @@ def below_transmittance(o, coat_transmittance: COLOR, coating: FLOAT, top_mix: F
     (coat_transmittance, the situation's) times its own top's absorption_color^(thickness / absorption_radius),
     blended toward 1 by coverage as the weight is (1 in Fresnel Blend, which evaluates the base as if the top were
     absent). What light_ramp takes the light's absorption on its way down from."""
-    m = o.clamp(top_mix, 0.0, 1.0) * o.clamp(coating, 0.0, 1.0)
+    m = _coverage(o, top_mix, coating)
     own = transmittance(o, absorption_color, o.max(thickness, 0.0) / o.max(absorption_radius, 1e-6))
     return o.clamp(coat_transmittance, 0.0, 1.0) * o.mix(o.color(1.0), own, m)
 
