@@ -112,17 +112,19 @@ def test_06_stored_rough_grid_is_todays():
 
 
 def test_07_the_rough_coats_terms_hold_their_level_and_are_the_fit():
-    """Metals under rough coats through the chain (the top's reflection top_albedo), on the stored grid (432 slabs)
-    and on the reference table's metals under 0.3- and 0.6-rough coats (48 slabs), which escape_chain.fit_rough
-    fits ROUGH_TERMS to. Measured: grid mean |error| 0.0103, max 0.067; table 0.0107, max 0.075. Each part earns
-    its place: without the forward share (its exponent FORWARD_SPREAD made huge) 0.0123 / 0.107 and 0.0142 / 0.097;
-    with the top's scattering taken inside the coat as outside (SCATTER_INSIDE = 0) 0.0107 / 0.092 and 0.0123 /
-    0.075 (as shipped before it, FORWARD_SPREAD 2 and FORWARD_ETA 0.4, without the second facet's escape in
-    rough_escape: 0.0108 / 0.092 and 0.0130 / 0.070; with the narrowing, before that escape: 0.0102 / 0.066 and
-    0.0112 / 0.070). The shipped terms are the fit's optimum: 10 % either way on either does not lower the rms
-    error. The forward share's exponent, with the terms refitted for it (before the second facet's escape): 0 / 1 /
-    2 give grid 0.0103 / 0.0102 / 0.0103, table 0.0113 / 0.0112 / 0.0116; on the albedo check 0 and 2 were the
-    worse (docs/NOTES.md)."""
+    """Metals under rough coats through the chain (the top's reflection top_albedo), on the stored grid (432 slabs) and
+    on the reference table's metals under 0.3- and 0.6-rough coats (48 slabs), which escape_chain.fit_rough fits
+    ROUGH_TERMS to. Measured: grid mean |error| 0.0092, max 0.066; table 0.0098, max 0.076 (0.0103 / 0.067 and
+    0.0107 / 0.075 before the light sent beyond the cone first crossed the coat at its edge, where a rough coat lets
+    some of it out: glossy_bounces' edge and first_escape, the terms refitted with them). Each part earns its place:
+    without the forward share (its exponent FORWARD_SPREAD made huge) 0.0112 / 0.095 and 0.0135 / 0.101; with the
+    top's scattering taken inside the coat as outside (SCATTER_INSIDE = 0) 0.0103 / 0.100 and 0.0120 / 0.075 (when
+    this test was written 0.0123 / 0.107 and 0.0142 / 0.097, 0.0107 / 0.092 and 0.0123 / 0.075; as shipped before
+    it, FORWARD_SPREAD 2 and FORWARD_ETA 0.4, without the second facet's escape in rough_escape: 0.0108 / 0.092 and
+    0.0130 / 0.070; with the narrowing, before that escape: 0.0102 / 0.066 and 0.0112 / 0.070). The shipped terms
+    are the fit's optimum: 10 % either way on either does not lower the rms error. The forward share's exponent,
+    with the terms refitted for it (before the second facet's escape): 0 / 1 / 2 give grid 0.0103 / 0.0102 / 0.0103,
+    table 0.0113 / 0.0112 / 0.0116; on the albedo check 0 and 2 were the worse (docs/NOTES.md)."""
     from lama_lab import escape
 
     table = S.reference_table()
@@ -135,7 +137,7 @@ def test_07_the_rough_coats_terms_hold_their_level_and_are_the_fit():
         return EC.summary(grid), EC.summary(tab), float(np.sqrt(np.mean(both**2)))
 
     (grid, _, grid_max), (tab, _, tab_max), rms = measure()
-    assert grid <= 1.05 * 0.0103 and grid_max <= 0.075 and tab <= 1.05 * 0.0107 and tab_max <= 0.08, (grid, tab)
+    assert grid <= 1.05 * 0.0092 and grid_max <= 0.075 and tab <= 1.05 * 0.0098 and tab_max <= 0.08, (grid, tab)
     inside, eta = EC.rough_terms()
     for terms, spread in ((None, 1e9), ((0.0, eta), None)):
         (g, _, _), (t, _, _), _ = measure(terms, spread)

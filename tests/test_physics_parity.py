@@ -111,6 +111,8 @@ DOMAINS = {
     # (e_out + r_in <= 1: what leaves plus what returns)
     "e_out": lambda n: _colors(n, 0.0, 0.5),
     "r_in": lambda n: _colors(n, 0.0, 0.5),
+    "edge": lambda n: _colors(n),  # a transmittance
+    "first_escape": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
     "seen_alpha": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),
     "alpha": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),
     "alpha_true": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),

@@ -115,6 +115,34 @@ def test_04b_beyond_tint():
     np.testing.assert_allclose(b_half * w_half, 0.5 + 0.5 * b_full * w_full, rtol=1e-12)
 
 
+def test_04c_the_light_beyond_the_cone_first_crosses_the_coat_at_its_edge():
+    """glossy_bounces' light sent beyond the escape cone (its third output, per unit of that light) first goes up to
+    the top just beyond the cone's edge and, totally reflected, back down before it meets the base again: the coat's
+    absorption along that path (edge, one way) counts twice, once if a rough coat's facets let the share q of it out
+    at that first meeting (first_escape), never for a clear coat. The chain series after it is unchanged."""
+    E, Et = np.array([0.9, 0.7, 0.35]), np.array([0.92, 0.78, 0.45])
+    e_out, survive = np.array([0.40, 0.33, 0.20]), np.array([0.80, 0.55, 0.25])  # an absorbing coat's exchange
+    common = dict(albedo=E, trapped_albedo=Et, tau=np.array([0.9, 0.7, 0.5]), inside=0.8, direct=0.6, tir=0.05,
+                  e_out=e_out, r_in=survive - e_out, roughness=0.3, eta=2.0, top_alpha=0.2)
+    rest = evaluate(F.glossy_bounces, edge=np.ones(3), first_escape=0.0, **common)[2]  # tau x the series
+    for t in (np.ones(3), np.array([0.8, 0.5, 0.1]), np.zeros(3)):
+        for q in (0.0, 0.3, 1.0):
+            beyond = evaluate(F.glossy_bounces, edge=t, first_escape=q, **common)[2]
+            np.testing.assert_allclose(beyond, common["tau"] * q * t + (1.0 - q) * t * t * rest, rtol=1e-12)
+    # a clear coat (edge 1): all of it leaves at the first meeting (q = 1) or after the series; more the sooner
+    clear = [evaluate(F.glossy_bounces, edge=np.ones(3), first_escape=q, **common)[2] for q in (0.0, 0.5, 1.0)]
+    assert np.all(np.diff(np.array(clear), axis=0) > 0) and np.allclose(clear[2], common["tau"])
+    # through the layer: a clear coat's weight has no edge path, an absorbing one's is darker for it the more
+    # light goes beyond the cone (the rougher the base)
+    layer = dict(top_ior=2.2, base_albedo=E, trapped_albedo=Et, top_roughness=0.3)
+    c = np.array([1.0, 0.5])
+    for r in (0.0, 0.3, 0.6):
+        w_clear = R.base_weight("ROUGH_COATING", c, base_roughness=r, **layer)
+        w_tint = R.base_weight("ROUGH_COATING", c, base_roughness=r, absorption_color=(0.8, 0.5, 0.2),
+                               top_thickness=0.5, **layer)
+        assert np.all(w_tint < w_clear) and np.all(np.isfinite(w_tint)), (r, w_tint, w_clear)
+
+
 def test_05_albedo_under_a_coat():
     """A conductor's albedos under a coat are its relative Fresnel averaged over the coat's escape cone (returned
     light: the coat's Fresnel sends it back down inside the cone) and over the directions beyond it (trapped

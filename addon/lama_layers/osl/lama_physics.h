@@ -298,9 +298,13 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 // K = e_out (kappa + (1 - kappa) alpha_top) per bounce (alpha_top = top_alpha, the coat's GGX alpha),
 // kappa = kappa_max z / (z + c_k), z = (alpha / tan(theta_c / 2))^n (ESCAPE_TRAP = (kappa_max, c_k, n)): a smooth
 // base's trapped light is far beyond the edge for its slopes and stays trapped longer; and
-//     trapped = E' K / (1 - E' (r_in + e_out - K)),
+//     trapped = q t + (1 - q) t^2 E' K / (1 - E' (r_in + e_out - K)),
 // E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under); r_in + e_out: what
-// survives a round trip through the coat (1 when it is clear). The in-cone rest P - T1 - D returns like the first
+// survives a round trip through the coat (1 when it is clear). The light first goes up to the top just beyond the
+// cone's edge, where the lobe's light beyond it lies (t = edge: the absorption along that path, one way; 1 when
+// clear); there q = first_escape of it leaves through the facets of a rough coat (rough_escape's second facet:
+// what one facet totally reflects meets the next, which under a low-IOR coat lets most of it out; 0 when smooth),
+// and the rest comes back down (t again) to the base. The in-cone rest P - T1 - D returns like the first
 // time and bounces with E, again in the cone or beyond it:
 //     again = E y / (1 - E tau^2 (P - T1 - D)),   y = tau^2 T1 + tau (1 - P + D) trapped
 // (tau: the absorption along the refracted view ray, once each way; e_out, r_in: diffuse_exchange's). What leaves
@@ -311,7 +315,7 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 // two divisions, where adding its parts takes twice the nodes. With a smooth coat D = 0 and alpha_top = 0.
 // beyond = tau trapped: what leaves of a unit of light the base sends beyond the cone (a glass's total reflection
 // under a rough denser coat, tir_share).
-void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, float tir, color e_out, color r_in, float roughness, float eta, float top_alpha, output color light_out, output color later_out, output color beyond_out)
+void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, float tir, color e_out, color r_in, color edge, float first_escape, float roughness, float eta, float top_alpha, output color light_out, output color later_out, output color beyond_out)
 {
     color E = clamp(albedo, 0.0, 1.0);
     float a = lama_alpha(clamp(roughness, 0.0, 1.0));
@@ -319,7 +323,7 @@ void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float in
     float kappa = (0.9322 * z) / (z + 0.5156);
     color K = e_out * (((1.0 - kappa) * top_alpha) + kappa);
     color Et = clamp(trapped_albedo, 0.0, 1.0);
-    color trapped = (Et * K) / max(1.0 - (Et * ((r_in + e_out) - K)), 1e-06);
+    color trapped = edge * (((1.0 - first_escape) * (edge * ((Et * K) / max(1.0 - (Et * ((r_in + e_out) - K)), 1e-06)))) + first_escape);
     color tau2 = tau * tau;
     color first = tau2 * direct;
     color beyond = (tau * ((1.0 - inside) + tir)) * trapped;
@@ -352,7 +356,7 @@ float lama_forward_share(float fresnel_o, float eta, float roughness)
     float r0 = (max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0);
     float f0 = r0 * r0;
     float rise = fresnel_o - f0;
-    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 1.0)) * clamp((max(eta, 1.0) - 1.0) / 0.39, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8546 * pow(a, 1.6558))))) - (rise * (s5 / (1.0 + (0.8546 * pow(a, 1.6558))))), 1e-06);
+    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 1.0)) * clamp((max(eta, 1.0) - 1.0) / 0.343, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8546 * pow(a, 1.6558))))) - (rise * (s5 / (1.0 + (0.8546 * pow(a, 1.6558))))), 1e-06);
 }
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
@@ -429,10 +433,11 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     color survive = (mw0 * lama_transmittance(absorption_color, x / max(mw0, 0.0001))) * lama_transmittance(absorption_color, x / max(mw0, 0.0001));
     float mw1 = mu_cw * 0.7886751345948129;
     color survive_2 = survive + ((mw1 * lama_transmittance(absorption_color, x / max(mw1, 0.0001))) * lama_transmittance(absorption_color, x / max(mw1, 0.0001)));
+    float again_2 = min((1.061 * pow(a_top, 0.849)) * exp((-3.676) * (max(e, 1.0001) - 1.0)), 1.0);
     color light_30;
     color later_31;
     color beyond_32;
-    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, r_b, e, a_top, light_30, later_31, beyond_32);
+    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, (x > 0.0) ? lama_transmittance(absorption_color, x / max(mu_cw, 0.0001)) : color(1.0), (e > 1.0001) ? again_2 : 0.0, r_b, e, a_top, light_30, later_31, beyond_32);
     float t_fwd = lama_forward_share(fresnel_o, e, top_roughness);
     float u = (1.1385 * pow(a_top, 0.8241)) / (1.0 + (2.2899 * pow(a_top, 1.5828)));
     float u2_out = u * u;
@@ -443,7 +448,7 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     color light_33;
     color later_34;
     color beyond_35;
-    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top, light_33, later_34, beyond_35);
+    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, 1.0, (e > 1.0001) ? again_2 : 0.0, r_b, e, a_top, light_33, later_34, beyond_35);
     float blend = clamp((r_b - 0.9) * 10.0, 0.0, 1.0);
     weight_out = mix(mix(light_30, beyond_32, t_fwd), w_diffuse, blend);
     share_out = later_34;
@@ -562,7 +567,7 @@ void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fres
 {
     float eta_coat = lama_coat_eta(top_ior, outside_ior);
     float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
-    float f = clamp(base_floor, 0.0, 1.0) * pow(eta_coat, -0.12);
+    float f = clamp(base_floor, 0.0, 1.0) * pow(eta_coat, -0.172);
     color weight_36;
     color share_37;
     color beyond_38;

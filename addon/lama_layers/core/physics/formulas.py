@@ -330,6 +330,13 @@ def rough_escape(o, cos_o: FLOAT, fresnel_o: FLOAT, eta: FLOAT, roughness: FLOAT
     return _rough_escape(o, view_in_coat(o, cos_o, eta), fresnel_o, eta, roughness, f_avg)
 
 
+def _escape_again(o, a, e):
+    """rough_escape's q: the share of what a rough coat's facets (GGX alpha a, relative IOR e > 1) totally reflect
+    that leaves through the next facet it meets, min(q0 a^p exp(-k (e - 1)), 1) (ROUGH_ESCAPE_AGAIN)."""
+    q0, k, p = ROUGH_ESCAPE_AGAIN
+    return o.let("again", o.min(q0 * o.pow(a, p) * o.exp(-k * (e - 1.0)), 1.0))  # constant for a constant coat
+
+
 def _rough_escape(o, view, fresnel_o, eta, roughness, f_avg):
     """rough_escape from view_in_coat's angles and f_avg = fresnel_average(eta), which coating_weight also needs
     (within ETA_EPS of eta = 1 the smooth 1 - F is selected, so how eta is clamped for it does not matter). A facet
@@ -362,8 +369,7 @@ def _rough_escape(o, view, fresnel_o, eta, roughness, f_avg):
     facets = (g_minus + g_plus) / (visible * o.sqrt(1.0 + a2 * e2m1))
     smooth = o.let("smooth", 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
     through = o.max(smooth, (1.0 - f_avg) * a / (a + ROUGH_ESCAPE_FLOOR))
-    q0, k, p = ROUGH_ESCAPE_AGAIN
-    again = o.let("again", o.min(q0 * o.pow(a, p) * o.exp(-k * (e - 1.0)), 1.0))  # constant for a constant coat
+    again = _escape_again(o, a, e)
     # a smooth coat (or none) takes 1 - F as it is: what facets * through comes to there, without its nodes
     return o.select(o.gt(eta, 1.0 + ETA_EPS) * o.gt(a, 0.0), o.fma(facets, 1.0 - again, again) * through, smooth)
 
@@ -387,7 +393,8 @@ def _cone_escape(o, view, eta, roughness, through, f_avg):
 
 @formula(outputs=("light", "later", "beyond"))
 def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, tir: FLOAT,
-                   e_out: COLOR, r_in: COLOR, roughness: FLOAT, eta: FLOAT, top_alpha: FLOAT) -> (COLOR, COLOR, COLOR):
+                   e_out: COLOR, r_in: COLOR, edge: COLOR, first_escape: FLOAT, roughness: FLOAT, eta: FLOAT,
+                   top_alpha: FLOAT) -> (COLOR, COLOR, COLOR):
     """The light a glossy base (this albedo E and roughness) sends out through a coat of relative IOR eta, per unit
     it reflects first, and the share of it that leaves only after further bounces on the base.
     Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape); of the
@@ -398,9 +405,13 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     K = e_out (kappa + (1 - kappa) alpha_top) per bounce (alpha_top = top_alpha, the coat's GGX alpha),
     kappa = kappa_max z / (z + c_k), z = (alpha / tan(theta_c / 2))^n (ESCAPE_TRAP = (kappa_max, c_k, n)): a smooth
     base's trapped light is far beyond the edge for its slopes and stays trapped longer; and
-        trapped = E' K / (1 - E' (r_in + e_out - K)),
+        trapped = q t + (1 - q) t^2 E' K / (1 - E' (r_in + e_out - K)),
     E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under); r_in + e_out: what
-    survives a round trip through the coat (1 when it is clear). The in-cone rest P - T1 - D returns like the first
+    survives a round trip through the coat (1 when it is clear). The light first goes up to the top just beyond the
+    cone's edge, where the lobe's light beyond it lies (t = edge: the absorption along that path, one way; 1 when
+    clear); there q = first_escape of it leaves through the facets of a rough coat (rough_escape's second facet:
+    what one facet totally reflects meets the next, which under a low-IOR coat lets most of it out; 0 when smooth),
+    and the rest comes back down (t again) to the base. The in-cone rest P - T1 - D returns like the first
     time and bounces with E, again in the cone or beyond it:
         again = E y / (1 - E tau^2 (P - T1 - D)),   y = tau^2 T1 + tau (1 - P + D) trapped
     (tau: the absorption along the refracted view ray, once each way; e_out, r_in: diffuse_exchange's). What leaves
@@ -422,7 +433,10 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     kappa = o.let("kappa", kappa_max * z / (z + c_k))
     K = o.let("K", e_out * o.fma(1.0 - kappa, top_alpha, kappa))  # top_alpha in [0, 1] (coating_weight)
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
-    trapped = o.let("trapped", Et * K / o.max(1.0 - Et * (r_in + e_out - K), 1e-6))
+    t_edge = o.let("t_edge", edge)
+    q = o.let("q", first_escape)
+    trapped = Et * K / o.max(1.0 - Et * (r_in + e_out - K), 1e-6)
+    trapped = o.let("trapped", t_edge * o.fma(1.0 - q, t_edge * trapped, q))
     tau2 = o.let("tau2", tau * tau)
     first = o.let("first", tau2 * T1)
     D = o.let("D", tir)  # at most P - T1 (coating_weight)
@@ -495,7 +509,12 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
         t = transmittance(o, absorption_color, x / o.max(m, 1e-4))
         survive = o.let("survive", survive + m * t * t)
     survive = o.select(o.gt(x, 0.0), survive / o.max(mu_c, 1e-6), o.color(1.0))
-    w_lobe, _later, w_beyond = glossy_bounces(o, E, Et, tau, P, T1, tir, e_out, survive - e_out, r_b, e, a_top)
+    # the light sent beyond the cone first goes up to the top just beyond the cone's edge (mu = mu_c), where a rough
+    # coat's facets let out some of it (_escape_again), the rest back down
+    edge = o.select(o.gt(x, 0.0), transmittance(o, absorption_color, x / o.max(mu_c, 1e-4)), o.color(1.0))
+    q = o.select(o.gt(e, 1.0 + ETA_EPS), _escape_again(o, a_top, o.max(e, 1.0 + ETA_EPS)), 0.0)
+    w_lobe, _later, w_beyond = glossy_bounces(o, E, Et, tau, P, T1, tir, e_out, survive - e_out, edge, q, r_b, e,
+                                              a_top)
     # the light a rough top lets in beyond what a smooth one would enters refracted forward, beyond the escape cone
     # of the base's reflection: it leaves as the trapped light does (forward_share)
     t_fwd = o.let("t_fwd", forward_share(o, fresnel_o, e, top_roughness))
@@ -508,7 +527,7 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     # inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out. It leaves out the forward light, which leaves later: at
     # grazing, where a lobe's width hardly shows, for 8 nodes
     e_clear = o.let("e_clear", (1.0 - f_avg) / (e * e))
-    _light, share, _beyond = glossy_bounces(o, E, Et, 1.0, P, T1, tir, e_clear, 1.0 - e_clear, r_b, e, a_top)
+    _light, share, _beyond = glossy_bounces(o, E, Et, 1.0, P, T1, tir, e_clear, 1.0 - e_clear, 1.0, q, r_b, e, a_top)
     blend = o.let("blend", o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0))
     return o.mix(w_lobe, w_diffuse, blend), share, o.mix(w_beyond, w_diffuse, blend)
 
@@ -646,7 +665,7 @@ def mirror_view(o, cos_o: FLOAT, fresnel_o: FLOAT, incoming: VECTOR, geometric_n
 
 # The top's scattering a base's escape is taken with: the floor's roughness times eta^-SCATTER_INSIDE (base_weight),
 # fitted through the chain with FORWARD_ETA (lab/lama_lab/escape_chain.py: fit_rough).
-SCATTER_INSIDE = 0.120
+SCATTER_INSIDE = 0.172
 
 
 @formula(outputs=("weight", "trapped_share", "beyond_tint"))
@@ -1164,7 +1183,7 @@ def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
 # FORWARD_ETA (at most 1), how far beyond the cone's edge the forward light lies, fitted through the chain with
 # SCATTER_INSIDE (escape_chain.fit_rough).
 FORWARD_SPREAD = 1.0
-FORWARD_ETA = 0.39
+FORWARD_ETA = 0.343
 
 
 @formula
