@@ -132,8 +132,7 @@ def test_04c_the_light_beyond_the_cone_first_crosses_the_coat_at_its_edge():
     # a clear coat (edge 1): all of it leaves at the first meeting (q = 1) or after the series; more the sooner
     clear = [evaluate(F.glossy_bounces, edge=np.ones(3), first_escape=q, **common)[2] for q in (0.0, 0.5, 1.0)]
     assert np.all(np.diff(np.array(clear), axis=0) > 0) and np.allclose(clear[2], common["tau"])
-    # through the layer: a clear coat's weight has no edge path, an absorbing one's is darker for it the more
-    # light goes beyond the cone (the rougher the base)
+    # through the layer: finite, and an absorbing coat's weight below the clear one's at every base roughness
     layer = dict(top_ior=2.2, base_albedo=E, trapped_albedo=Et, top_roughness=0.3)
     c = np.array([1.0, 0.5])
     for r in (0.0, 0.3, 0.6):
