@@ -146,3 +146,24 @@ def test_07_the_rough_coats_terms_hold_their_level_and_are_the_fit():
         assert rms <= measure(terms)[2] + 1e-6, f"rerun python -m lama_lab.escape_chain rough-fit: {terms}"
     smooth = EC.errors(table)
     assert EC.summary(smooth)[0] <= 0.0035, "a smooth coat lets in no forward light: its level is the one above"
+
+
+def test_08_the_coats_absorption_sees_the_walks_path():
+    """The mean path in the coat of the light that leaves (escape_chain.mean_path: -d ln A / d sigma at a faint
+    absorption, over the thickness), walk against chain, smooth gold, views 0-75 degrees. Under a smooth coat it is
+    the refracted path in and out, 2 / mu_t, in both (within 0.4 %: the diagnostic itself). Under 0.6-rough coats of
+    IOR 1.5 and 2.2, where most of the light is trapped for a while, within 12 % (measured: at most 11 %, the IOR-2.2
+    coat at normal view, where the layer traps too much; before the light beyond the escape cone was charged its first
+    crossing at the cone's edge, glossy_bounces' edge, the chain's path was up to 14 % short at 50-75 degrees and
+    those coats' albedo 0.04-0.05 too bright in red)."""
+    from lama_layers.core import presets
+
+    cos_o = np.cos(np.radians([0.0, 30.0, 50.0, 65.0, 75.0]))
+    gold = presets.conductor("gold")
+    for eta, r_coat, tolerance in ((1.5, 0.0, 0.005), (1.5, 0.6, 0.12), (2.2, 0.6, 0.12)):
+        slab = S.Slab(coats=(S.Coat(ior=eta, roughness=r_coat, thickness=0.5),), base=S.Conductor(*gold, 0.0))
+        walk, chain = EC.mean_path(slab, cos_o)
+        assert np.all(walk > 1.9) and np.all(np.isfinite(chain)), (eta, r_coat, walk, chain)
+        assert np.all(np.abs(np.log(chain / walk)) <= tolerance), (eta, r_coat, walk, chain)
+    with pytest.raises(ValueError, match="thickness"):
+        EC.mean_path(S.Slab(coats=(S.Coat(ior=1.5),), base=S.Conductor(*gold, 0.0)), cos_o)

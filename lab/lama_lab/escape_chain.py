@@ -9,6 +9,8 @@ IOR 1.5-3, views 0-80 degrees. ``errors`` measures the chain on the reference ta
 (``stochastic.reference_table()``: clear and tinted, IOR 1.1-3, roughness up to 0.3, views 0-85 degrees), or under
 its rough ones; ``rough_grid_errors`` on ROUGH_CASES, 432 metals under rough coats walked once and stored (what the
 rough coat's terms, formulas.SCATTER_INSIDE and FORWARD_ETA, are fitted on with the table's rough coats: fit_rough).
+``mean_path`` measures, on the walk and the chain alike, how far the light that leaves has travelled in the coat (what
+its absorption sees, and the albedo of a clear coat does not: how much light was trapped, and for how long).
 
 The chain, per slab and view (numpy, the formulas as the layer evaluates them): the top's reflection F (the
 Fresnel under a smooth coat, top_albedo under a rough one), then the base's share (1 - F) F_b(mu_t) M(f0, alpha) w,
@@ -25,6 +27,7 @@ ROUGH_TERMS are the fits.
     PYTHONPATH=addon:lab python -m lama_lab.escape_chain rough-fit   (ROUGH_TERMS refitted: about 1 min)
 """
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -240,6 +243,34 @@ def fit_rough(start=None, iterations=12, walk=None, table=None):
         return np.concatenate([grid.ravel(), tab.ravel()])
 
     return escape.least_squares(residuals, rough_terms() if start is None else start, iterations)
+
+
+# The path the coat's absorption sees: -d ln A / d sigma at a faint absorption (colour 1 - PATH_EPS against clear, the
+# walk's two runs on one seed), in units of the coat's thickness. It tells how far the light that leaves has travelled
+# in the coat, which the directional albedo of a clear coat does not: how much of it was trapped, and for how long.
+PATH_EPS = 0.03
+
+
+def _faint(slab, colour):
+    coat = slab.coats[0]
+    return S.Slab((dataclasses.replace(coat, absorption_color=(colour,) * 3, absorption_radius=1.0),) + slab.coats[1:],
+                  slab.base)
+
+
+def mean_path(slab, cos_o, paths=16384, seed=1):
+    """(walk, chain): the mean path in the coat, over its thickness, of the light a metal under one coat (thickness >
+    0) sends out at cos_o (M,), red channel, (M,) each; the walk's standard error is about 3 % at 16384 paths."""
+    thickness = slab.coats[0].thickness
+    if thickness <= 0.0:
+        raise ValueError("mean_path needs a coat of some thickness")
+    sigma = -np.log(1.0 - PATH_EPS)
+    clear, faint = _faint(slab, 1.0), _faint(slab, 1.0 - PATH_EPS)
+    mu = np.atleast_1d(np.asarray(cos_o, float))
+    out = []
+    for a0, a1 in ((S.albedo(clear, mu, paths, seed).mean, S.albedo(faint, mu, paths, seed).mean),
+                   (albedo(clear, mu), albedo(faint, mu))):
+        out.append(((a0 - a1) / (sigma * thickness * a0))[:, 0])
+    return tuple(out)
 
 
 def summary(e):
