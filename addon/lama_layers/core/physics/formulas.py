@@ -337,8 +337,9 @@ def _escape_again(o, a, e):
     return o.let("again", o.min(q0 * o.pow(a, p) * o.exp(-k * (e - 1.0)), 1.0))  # constant for a constant coat
 
 
-def _rough_escape(o, view, fresnel_o, eta, roughness, f_avg):
-    """rough_escape from view_in_coat's angles and f_avg = fresnel_average(eta), which coating_weight also needs
+def _rough_escape(o, view, fresnel_o, eta, roughness, f_avg, again=None):
+    """rough_escape from view_in_coat's angles and f_avg = fresnel_average(eta), which coating_weight also needs, as
+    it needs the second facet's share (again: _escape_again of this roughness's alpha; worked out here if not given)
     (within ETA_EPS of eta = 1 the smooth 1 - F is selected, so how eta is clamped for it does not matter). A facet
     transmits a ray within the critical angle theta_c of its normal, so of GGX facets (alpha) a ray at theta'
     inside meets, about
@@ -369,7 +370,7 @@ def _rough_escape(o, view, fresnel_o, eta, roughness, f_avg):
     facets = (g_minus + g_plus) / (visible * o.sqrt(1.0 + a2 * e2m1))
     smooth = o.let("smooth", 1.0 - o.clamp(fresnel_o, 0.0, 1.0))
     through = o.max(smooth, (1.0 - f_avg) * a / (a + ROUGH_ESCAPE_FLOOR))
-    again = _escape_again(o, a, e)
+    again = _escape_again(o, a, e) if again is None else again
     # a smooth coat (or none) takes 1 - F as it is: what facets * through comes to there, without its nodes
     return o.select(o.gt(eta, 1.0 + ETA_EPS) * o.gt(a, 0.0), o.fma(facets, 1.0 - again, again) * through, smooth)
 
@@ -494,11 +495,13 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     F = o.let("F", o.clamp(fresnel_mirror, 0.0, 1.0))
     view = view_in_coat(o, cos_mirror, e)  # for both escapes: the lobe's from the cone, the coat's own
     f_avg = o.let("f_avg", fresnel_average(o, e))
-    through = o.let("through", _rough_escape(o, view, F, e, top_roughness, f_avg))
+    a_top = o.let("a_top", _bare_alpha(o, top_roughness))
+    # the rough coat's second-facet share: in its escape from within the cone, and for the light beyond it (below)
+    again = _escape_again(o, a_top, o.max(e, 1.0 + ETA_EPS))
+    through = o.let("through", _rough_escape(o, view, F, e, top_roughness, f_avg, again))
     P, near, T1 = _cone_escape(o, view, e, r_b, through, f_avg)
     # what a rough coat's facets totally reflect of what a smooth one would let out: beyond the cone, trapped
     tir = o.let("tir", P * near * o.max(1.0 - F - through, 0.0))
-    a_top = o.let("a_top", _bare_alpha(o, top_roughness))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
     # the trapped light runs beyond the cone (mu < mu_c): its round trip's absorption averaged there, cosine-weighted
     # (2-point Gauss-Legendre; r_in, the hemisphere's, kept the most oblique light's absorption from it)
@@ -510,9 +513,9 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
         survive = o.let("survive", survive + m * t * t)
     survive = o.select(o.gt(x, 0.0), survive / o.max(mu_c, 1e-6), o.color(1.0))
     # the light sent beyond the cone first goes up to the top just beyond the cone's edge (mu = mu_c), where a rough
-    # coat's facets let out some of it (_escape_again), the rest back down
+    # coat's facets let out some of it (the second facet's share, again), the rest back down
     edge = o.select(o.gt(x, 0.0), transmittance(o, absorption_color, x / o.max(mu_c, 1e-4)), o.color(1.0))
-    q = o.select(o.gt(e, 1.0 + ETA_EPS), _escape_again(o, a_top, o.max(e, 1.0 + ETA_EPS)), 0.0)
+    q = o.select(o.gt(e, 1.0 + ETA_EPS), again, 0.0)
     w_lobe, _later, w_beyond = glossy_bounces(o, E, Et, tau, P, T1, tir, e_out, survive - e_out, edge, q, r_b, e,
                                               a_top)
     # the light a rough top lets in beyond what a smooth one would enters refracted forward, beyond the escape cone
