@@ -15,9 +15,10 @@ from lama_layers.core.physics.ops import FLOAT
 # per sample native; the light a rough top lets in at grazing leaving as trapped light (forward_share) 125 -> 134
 # and 178 -> 187; the native top's albedo at a cosine shifted in quadrature (top_albedo) 187 -> 188; the rough
 # coat's reflected light let out at a second facet (rough_escape's ROUGH_ESCAPE_AGAIN) 134 -> 135 and 188 -> 189
-# (docs/benchmark.md).
-BASE_WEIGHT_NODES = 135
-NATIVE_ROUGH_COATING_NODES = 189
+# (docs/benchmark.md); the trapped light's first bounce back on the base (glossy_bounces' rebound, its view through
+# the share of the lobe beyond the cone's edge) 135 -> 139 and 189 -> 193.
+BASE_WEIGHT_NODES = 139
+NATIVE_ROUGH_COATING_NODES = 193
 
 
 @pytest.mark.unit

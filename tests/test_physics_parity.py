@@ -113,6 +113,8 @@ DOMAINS = {
     "r_in": lambda n: _colors(n, 0.0, 0.5),
     "edge": lambda n: _colors(n),  # a transmittance
     "first_escape": lambda n: _with((0.0, 1.0), n, 0.0, 1.0),
+    "edge_share": lambda n: _with((0.0, 1.0, 1.05), n, 0.0, 1.05),  # (1 - P) / (1 - P_g): at most 1.05
+    "rebound": lambda n: _with((0.0, 0.5), n, 0.0, 0.5),  # half of what leaves at once
     "seen_alpha": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),
     "alpha": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),
     "alpha_true": lambda n: _with((0.0, 1e-6, 1.0), n, 0.0, 1.0),

@@ -123,7 +123,8 @@ def test_04c_the_light_beyond_the_cone_first_crosses_the_coat_at_its_edge():
     E, Et = np.array([0.9, 0.7, 0.35]), np.array([0.92, 0.78, 0.45])
     e_out, survive = np.array([0.40, 0.33, 0.20]), np.array([0.80, 0.55, 0.25])  # an absorbing coat's exchange
     common = dict(albedo=E, trapped_albedo=Et, tau=np.array([0.9, 0.7, 0.5]), inside=0.8, direct=0.6, tir=0.05,
-                  e_out=e_out, r_in=survive - e_out, roughness=0.3, eta=2.0, top_alpha=0.2)
+                  e_out=e_out, r_in=survive - e_out, roughness=0.3, eta=2.0, top_alpha=0.2, edge_share=0.0,
+                  rebound=0.2)
     rest = evaluate(F.glossy_bounces, edge=np.ones(3), first_escape=0.0, **common)[2]  # tau x the series
     for t in (np.ones(3), np.array([0.8, 0.5, 0.1]), np.zeros(3)):
         for q in (0.0, 0.3, 1.0):
@@ -140,6 +141,52 @@ def test_04c_the_light_beyond_the_cone_first_crosses_the_coat_at_its_edge():
         w_tint = R.base_weight("ROUGH_COATING", c, base_roughness=r, absorption_color=(0.8, 0.5, 0.2),
                                top_thickness=0.5, **layer)
         assert np.all(w_tint < w_clear) and np.all(np.isfinite(w_tint)), (r, w_tint, w_clear)
+
+
+def test_04d_the_trapped_lights_first_bounce_back():
+    """The light sent beyond the cone meets the base again just beyond the edge when the lobe straddles it, and its
+    first bounce back leaves at K1 = K + w max(b t - K, 0) (w = edge_share, b = rebound, t = edge), the later
+    bounces at K as before: glossy_bounces' series is t q + (1 - q) t^2 E' (K1 + (s - K1) S), S the old series
+    E' K / (1 - E' (s - K)). w = 0 is the old series exactly (S = E' K + E' (s - K) S); a clear coat lets more out
+    the larger w; through the layer w is 1 at grazing (a lobe centred on the edge), near 0 at normal view for a
+    glossy base (only the lobe's far tail is beyond the edge), 0 without an interface, and at most 1.05 (no clamp
+    in the formula)."""
+    E, Et = np.array([0.9, 0.7, 0.35]), np.array([0.92, 0.78, 0.45])
+    e_out, survive = np.array([0.40, 0.33, 0.20]), np.array([0.80, 0.55, 0.25])
+    common = dict(albedo=E, trapped_albedo=Et, tau=np.array([0.9, 0.7, 0.5]), inside=0.8, direct=0.6, tir=0.05,
+                  e_out=e_out, r_in=survive - e_out, roughness=0.3, eta=2.0, top_alpha=0.2)
+    a = evaluate(F.alpha, roughness=0.3)
+    kappa_max, c_k, n_k = F.ESCAPE_TRAP
+    mu_c = evaluate(F.critical_cos, eta=2.0)
+    z = (a * 2.0 * (1.0 + mu_c)) ** n_k
+    K = e_out * (kappa_max * z / (z + c_k) * (1 - 0.2) + 0.2)
+    S_old = Et * K / (1.0 - Et * (survive - K))
+    t, q, b = np.array([0.9, 0.6, 0.3]), 0.3, 0.25
+    for w in (0.0, 0.4, 1.0):
+        beyond = evaluate(F.glossy_bounces, edge=t, first_escape=q, edge_share=w, rebound=b, **common)[2]
+        K1 = K + w * np.maximum(b * t - K, 0.0)
+        expect = t * q + (1 - q) * t * t * Et * (K1 + (survive - K1) * S_old)
+        np.testing.assert_allclose(beyond, common["tau"] * expect, rtol=1e-12)
+        if w == 0.0:
+            np.testing.assert_allclose(beyond, common["tau"] * (t * q + (1 - q) * t * t * S_old), rtol=1e-12)
+    clear = dict(common, e_out=np.full(3, 0.1), r_in=np.full(3, 0.9))
+    leaves = [evaluate(F.glossy_bounces, edge=np.ones(3), first_escape=0.0, edge_share=w, rebound=0.3, **clear)[2]
+              for w in (0.0, 0.5, 1.0)]
+    assert np.all(np.diff(np.array(leaves), axis=0) > 0) and np.all(np.array(leaves) <= common["tau"] + 1e-12)
+    # through the layer, as coating_weight hands it over: (1 - P) / (1 - P_g)
+    c = np.linspace(0.0, 1.0, 101)[:, None, None]
+    r = np.linspace(0.0, 1.0, 51)[None, :, None]
+    e = np.array([1.0, 1.0001, 1.01, 1.1, 1.5, 2.2, 3.0, 5.0, 10.0])[None, None, :]
+    C, Rb, Eta = np.broadcast_arrays(c, r, e)
+    P = evaluate(F.escape_in_cone, cos_o=C, roughness=Rb, eta=Eta)[0]
+    P_g = evaluate(F.escape_in_cone, cos_o=np.zeros_like(C), roughness=Rb, eta=Eta)[0]
+    w = (1.0 - P) / np.maximum(1.0 - P_g, 1e-6)
+    assert np.all(w >= 0.0) and w.max() <= 1.05, w.max()
+    assert np.all(w[:, :, :2] == 0.0), "no interface (IOR within ETA_EPS of 1): the cone is the hemisphere"
+    np.testing.assert_allclose(w[0, 1:, 2:], 1.0, atol=1e-9)  # grazing: the lobe is the one centred on the edge
+    # normal view, bases up to roughness 0.1 under coats of IOR 1.1-3: only the lobe's far tail is beyond the edge
+    # (rougher bases under dense coats send a good part just beyond it: 0.39 for roughness 0.3 under IOR 3)
+    assert np.all(w[-1, 1:6, 3:7] < 0.01), w[-1, 1:6, 3:7]
 
 
 def test_05_albedo_under_a_coat():

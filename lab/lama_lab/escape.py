@@ -26,6 +26,13 @@ from . import exact
 TABLE_SIN = (0.0, 0.2, 0.4, 0.55, 0.7, 0.8, 0.87, 0.92, 0.95, 0.97, 0.985, 0.995)
 TABLE_ROUGHNESS = (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
 TABLE_IOR = (1.05, 1.2, 1.33, 1.5, 1.8, 2.2, 2.6, 3.0)
+# The fit is made where the layer draws a glossy lobe under a coat the walk judges it in (escape_chain.METALS and
+# the reference table: base roughness up to 0.7; coats of IOR 1.1 and up): fitted over the whole table, the
+# roughest bases (0.8-1, which blend into the diffuse exchange from 0.9) and IOR 1.05 pulled it 0.02-0.04 too high
+# at IOR 2-3 for the bases of roughness 0.15-0.4 seen beyond 30 degrees, where the cone's edge cuts the lobe
+# (docs/NOTES.md).
+FIT_MAX_ROUGHNESS = 0.7
+FIT_MIN_IOR = 1.2
 
 
 def _strata(n):
@@ -132,9 +139,16 @@ def fitted_escape(theta=None):
 
 
 def fit_weights():
-    """Errors count as much as the light they concern: the share the view-side Fresnel lets in."""
+    """Errors count as much as the light they concern: the share the view-side Fresnel lets in; outside the fit's
+    region (FIT_MAX_ROUGHNESS, FIT_MIN_IOR) not at all."""
     c, r, e = _grid()
-    return 1.0 - _fresnel(c, e)
+    return (1.0 - _fresnel(c, e)) * fit_region()
+
+
+def fit_region():
+    """The table's points the fit is made on: base roughness up to FIT_MAX_ROUGHNESS, coat IOR FIT_MIN_IOR and up."""
+    _c, r, e = _grid()
+    return (r <= FIT_MAX_ROUGHNESS + 1e-9) & (e >= FIT_MIN_IOR - 1e-9)
 
 
 def least_squares(res, start, iterations):
@@ -167,11 +181,12 @@ def fit(t, p, start=None, iterations=300):
 
 def fit_error(t, p, theta=None):
     """(weighted RMS over T and P, mean |T error|, weighted max |T error|, mean |P error|) of a fit (the shipped
-    one by default) on the table (t, p)."""
+    one by default) on the table (t, p), within the fit's region."""
     tm, pm = fitted_escape(theta)
+    region = fit_region()
     we = fit_weights() * (tm - t)
-    return (float(np.sqrt(np.mean(_residuals(t, p, theta) ** 2))), float(np.abs(tm - t).mean()),
-            float(np.abs(we).max()), float(np.abs(pm - p).mean()))
+    return (float(np.sqrt(np.mean(_residuals(t, p, theta)[np.tile(region.ravel(), 2)] ** 2))),
+            float(np.abs(tm - t)[region].mean()), float(np.abs(we).max()), float(np.abs(pm - p)[region].mean()))
 
 
 def random_walk(cos_o, eta, roughness, n, k, paths=20000, seed=0, bounces=80):

@@ -235,12 +235,12 @@ void lama_escape_in_cone(float cos_o, float roughness, float eta, output float i
     float sin_p_8;
     lama_view_in_coat(cos_o, eta, c2_3, st_4, sin_m_5, cos_m_6, cos_p_7, sin_p_8);
     float a = lama_alpha(roughness);
-    float sa2 = (0.99221521 * a) * a;
+    float sa2 = (1.09893289 * a) * a;
     float w_m = 1.0 + cos_m_6;
     float t_perp = 1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))));
     float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_5 / sqrt((sin_m_5 * sin_m_5) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_7) / ((1.0 - cos_p_7) + (sa2 * (1.0 + cos_p_7)))));
-    inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_4) / ((1.0 - st_4) + (sa2 * (1.0 + st_4)))) + sqrt((1.0 + st_4) / ((1.0 + st_4) + (sa2 * (1.0 - st_4)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0;
-    near_out = (eta > 1.0001) ? pow(q, 2.1373) : 1.0;
+    inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_4) / ((1.0 - st_4) + (sa2 * (1.0 + st_4)))) + sqrt((1.0 + st_4) / ((1.0 + st_4) + (sa2 * (1.0 - st_4)))))) - q, 0.0) * (1.0 / (1.0 + (((3.9743 * a) * a) * pow(max(eta, 1.0), -1.5194))))), 1e-09) : 1.0;
+    near_out = (eta > 1.0001) ? pow(q, 1.634) : 1.0;
 }
 
 // Share of the light inside a coat of relative IOR eta >= 1 and this roughness, heading up along the
@@ -279,12 +279,12 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
     float sin_p_20;
     lama_view_in_coat(cos_o, eta, c2_15, st_16, sin_m_17, cos_m_18, cos_p_19, sin_p_20);
     float a = lama_alpha(roughness);
-    float sa2 = (0.99221521 * a) * a;
+    float sa2 = (1.09893289 * a) * a;
     float w_m = 1.0 + cos_m_18;
     float t_perp = 1.0 / (max(eta, 1.0) * (1.0 + lama_critical_cos(max(eta, 1.0))));
     float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_17 / sqrt((sin_m_17 * sin_m_17) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_19) / ((1.0 - cos_p_19) + (sa2 * (1.0 + cos_p_19)))));
-    float T1 = ((eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - lama_fresnel_average(eta), through, (eta > 1.0001) ? pow(q, 2.1373) : 1.0);
-    inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a) * a) * pow(max(eta, 1.0), -2.1121))))), 1e-09) : 1.0;
+    float T1 = ((eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((3.9743 * a) * a) * pow(max(eta, 1.0), -1.5194))))), 1e-09) : 1.0) * mix(1.0 - lama_fresnel_average(eta), through, (eta > 1.0001) ? pow(q, 1.634) : 1.0);
+    inside_out = (eta > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_16) / ((1.0 - st_16) + (sa2 * (1.0 + st_16)))) + sqrt((1.0 + st_16) / ((1.0 + st_16) + (sa2 * (1.0 - st_16)))))) - q, 0.0) * (1.0 / (1.0 + (((3.9743 * a) * a) * pow(max(eta, 1.0), -1.5194))))), 1e-09) : 1.0;
     direct_out = T1;
 }
 
@@ -297,9 +297,15 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 // it by the base's slopes, until it scatters into the cone, or a rough coat's facets let it out: escape
 // K = e_out (kappa + (1 - kappa) alpha_top) per bounce (alpha_top = top_alpha, the coat's GGX alpha),
 // kappa = kappa_max z / (z + c_k), z = (alpha / tan(theta_c / 2))^n (ESCAPE_TRAP = (kappa_max, c_k, n)): a smooth
-// base's trapped light is far beyond the edge for its slopes and stays trapped longer; and
-//     trapped = q t + (1 - q) t^2 E' K / (1 - E' (r_in + e_out - K)),
-// E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under); r_in + e_out: what
+// base's trapped light is far beyond the edge for its slopes and stays trapped longer. Its first bounce back on
+// the base is the exception: the light the lobe sent beyond the cone lies just beyond the edge when the lobe
+// straddles it (a view toward grazing), and the base's slopes turn a good part of it back into the cone at once:
+// it leaves at K1 = K + w max(b t - K, 0), b = rebound (half what a lobe centred on the edge lets out at once,
+// cone_escape's T1 at grazing), w = edge_share = (1 - P) / (1 - P_g), how much of the lobe is beyond the edge
+// against a lobe centred on it (P_g: its P; toward the normal view only the lobe's far tail is beyond, w -> 0).
+// With S = E' K / (1 - E' (s - K)) the later bounces' series,
+//     trapped = q t + (1 - q) t^2 E' (K1 + (s - K1) S),
+// E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under); s = r_in + e_out: what
 // survives a round trip through the coat (1 when it is clear). The light first goes up to the top just beyond the
 // cone's edge, where the lobe's light beyond it lies (t = edge: the absorption along that path, one way; 1 when
 // clear); there q = first_escape of it leaves through the facets of a rough coat (rough_escape's second facet:
@@ -315,15 +321,18 @@ void lama_cone_escape(float cos_o, float eta, float roughness, float through, ou
 // two divisions, where adding its parts takes twice the nodes. With a smooth coat D = 0 and alpha_top = 0.
 // beyond = tau trapped: what leaves of a unit of light the base sends beyond the cone (a glass's total reflection
 // under a rough denser coat, tir_share).
-void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, float tir, color e_out, color r_in, color edge, float first_escape, float roughness, float eta, float top_alpha, output color light_out, output color later_out, output color beyond_out)
+void lama_glossy_bounces(color albedo, color trapped_albedo, color tau, float inside, float direct, float tir, color e_out, color r_in, color edge, float first_escape, float edge_share, float rebound, float roughness, float eta, float top_alpha, output color light_out, output color later_out, output color beyond_out)
 {
     color E = clamp(albedo, 0.0, 1.0);
     float a = lama_alpha(clamp(roughness, 0.0, 1.0));
-    float z = pow((a * max(eta, 1.0)) * (1.0 + lama_critical_cos(max(eta, 1.0))), 0.7622);
-    float kappa = (0.9322 * z) / (z + 0.5156);
+    float z = pow((a * max(eta, 1.0)) * (1.0 + lama_critical_cos(max(eta, 1.0))), 0.6823);
+    float kappa = (0.9185 * z) / (z + 0.5269);
     color K = e_out * (((1.0 - kappa) * top_alpha) + kappa);
     color Et = clamp(trapped_albedo, 0.0, 1.0);
-    color trapped = edge * (((1.0 - first_escape) * (edge * ((Et * K) / max(1.0 - (Et * ((r_in + e_out) - K)), 1e-06)))) + first_escape);
+    color s = r_in + e_out;
+    color S = (Et * K) / max(1.0 - (Et * (s - K)), 1e-06);
+    color t2q = (edge * edge) * (1.0 - first_escape);
+    color trapped = (edge_share * (t2q * ((Et * max((rebound * edge) - K, 0.0)) * (1.0 - S)))) + ((edge * first_escape) + (t2q * (Et * (((s - K) * S) + K))));
     color tau2 = tau * tau;
     color first = tau2 * direct;
     color beyond = (tau * ((1.0 - inside) + tir)) * trapped;
@@ -356,7 +365,7 @@ float lama_forward_share(float fresnel_o, float eta, float roughness)
     float r0 = (max(eta, 1.0) - 1.0) / (max(eta, 1.0) + 1.0);
     float f0 = r0 * r0;
     float rise = fresnel_o - f0;
-    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 1.0)) * clamp((max(eta, 1.0) - 1.0) / 0.343, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8546 * pow(a, 1.6558))))) - (rise * (s5 / (1.0 + (0.8546 * pow(a, 1.6558))))), 1e-06);
+    return clamp(rise * (((1.0 - s5) * pow(1.0 - a, 1.0)) * clamp((max(eta, 1.0) - 1.0) / 0.377, 0.0, 1.0)), 0.0, 1.0) / max((1.0 - (f0 / (1.0 + (0.8546 * pow(a, 1.6558))))) - (rise * (s5 / (1.0 + (0.8546 * pow(a, 1.6558))))), 1e-06);
 }
 
 // Weight of the base under a coat beyond the view-side Fresnel that the top's layering
@@ -421,22 +430,36 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     float smooth = 1.0 - clamp(F, 0.0, 1.0);
     float through = ((e > 1.0001) * (a > 0.0)) ? (((((sin_m_26 / sqrt((sin_m_26 * sin_m_26) + ((a2 * cos_m_27) * cos_m_27))) + (sin_p_29 / sqrt((sin_p_29 * sin_p_29) + ((a2 * max(cos_p_28, 0.0)) * max(cos_p_28, 0.0))))) / ((1.0 + sqrt((e2m1 + c2_24) / (((1.0 - a2) * c2_24) + (e2m1 + a2)))) * sqrt(1.0 + (a2 * e2m1)))) * (1.0 - again)) + again) * max(smooth, ((1.0 - f_avg) * a) / (a + 0.013)) : smooth;
     float a_2 = lama_alpha(r_b);
-    float sa2 = (0.99221521 * a_2) * a_2;
+    float sa2 = (1.09893289 * a_2) * a_2;
     float w_m = 1.0 + cos_m_27;
     float t_perp = 1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))));
     float q = ((t_perp / sqrt(sa2 + (t_perp * t_perp))) * 0.5) * ((sin_m_26 / sqrt((sin_m_26 * sin_m_26) + ((sa2 * w_m) * w_m))) + sqrt((1.0 - cos_p_28) / ((1.0 - cos_p_28) + (sa2 * (1.0 + cos_p_28)))));
-    float T1 = ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * mix(1.0 - f_avg, through, (e > 1.0001) ? pow(q, 2.1373) : 1.0);
-    float tir = (((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0) * ((e > 1.0001) ? pow(q, 2.1373) : 1.0)) * max((1.0 - F) - through, 0.0);
+    float T1 = ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((3.9743 * a_2) * a_2) * pow(max(e, 1.0), -1.5194))))), 1e-09) : 1.0) * mix(1.0 - f_avg, through, (e > 1.0001) ? pow(q, 1.634) : 1.0);
+    float tir = (((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((3.9743 * a_2) * a_2) * pow(max(e, 1.0), -1.5194))))), 1e-09) : 1.0) * ((e > 1.0001) ? pow(q, 1.634) : 1.0)) * max((1.0 - F) - through, 0.0);
+    float c2_30;
+    float st_31;
+    float sin_m_32;
+    float cos_m_33;
+    float cos_p_34;
+    float sin_p_35;
+    lama_view_in_coat(0.0, e, c2_30, st_31, sin_m_32, cos_m_33, cos_p_34, sin_p_35);
+    float a_3 = lama_alpha(r_b);
+    float sa2_2 = (1.09893289 * a_3) * a_3;
+    float w_m_2 = 1.0 + cos_m_33;
+    float t_perp_2 = 1.0 / (max(e, 1.0) * (1.0 + lama_critical_cos(max(e, 1.0))));
+    float q_2 = ((t_perp_2 / sqrt(sa2_2 + (t_perp_2 * t_perp_2))) * 0.5) * ((sin_m_32 / sqrt((sin_m_32 * sin_m_32) + ((sa2_2 * w_m_2) * w_m_2))) + sqrt((1.0 - cos_p_34) / ((1.0 - cos_p_34) + (sa2_2 * (1.0 + cos_p_34)))));
+    float w_edge = (1.0 - ((e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((3.9743 * a_2) * a_2) * pow(max(e, 1.0), -1.5194))))), 1e-09) : 1.0)) * (1.0 / max(1.0 - ((e > 1.0001) ? q_2 / max(q_2 + (max((((1.0 / sqrt(sa2_2 + 1.0)) * 0.5) * (sqrt((1.0 - st_31) / ((1.0 - st_31) + (sa2_2 * (1.0 + st_31)))) + sqrt((1.0 + st_31) / ((1.0 + st_31) + (sa2_2 * (1.0 - st_31)))))) - q_2, 0.0) * (1.0 / (1.0 + (((3.9743 * a_3) * a_3) * pow(max(e, 1.0), -1.5194))))), 1e-09) : 1.0), 1e-06));
+    float rebound = ((0.5 * ((e > 1.0001) ? q_2 / max(q_2 + (max((((1.0 / sqrt(sa2_2 + 1.0)) * 0.5) * (sqrt((1.0 - st_31) / ((1.0 - st_31) + (sa2_2 * (1.0 + st_31)))) + sqrt((1.0 + st_31) / ((1.0 + st_31) + (sa2_2 * (1.0 - st_31)))))) - q_2, 0.0) * (1.0 / (1.0 + (((3.9743 * a_3) * a_3) * pow(max(e, 1.0), -1.5194))))), 1e-09) : 1.0)) * (1.0 - f_avg)) * (1.0 - ((e > 1.0001) ? pow(q_2, 1.634) : 1.0));
     color Et = clamp(trapped_albedo, 0.0, 1.0);
     float mu_cw = lama_critical_cos(e);
     float mw0 = mu_cw * 0.21132486540518708;
     color survive = (mw0 * lama_transmittance(absorption_color, x / max(mw0, 0.0001))) * lama_transmittance(absorption_color, x / max(mw0, 0.0001));
     float mw1 = mu_cw * 0.7886751345948129;
     color survive_2 = survive + ((mw1 * lama_transmittance(absorption_color, x / max(mw1, 0.0001))) * lama_transmittance(absorption_color, x / max(mw1, 0.0001)));
-    color light_30;
-    color later_31;
-    color beyond_32;
-    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, (x > 0.0) ? lama_transmittance(absorption_color, x / max(mu_cw, 0.0001)) : color(1.0), (e > 1.0001) ? again : 0.0, r_b, e, a_top, light_30, later_31, beyond_32);
+    color light_36;
+    color later_37;
+    color beyond_38;
+    lama_glossy_bounces(E, Et, tau, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((3.9743 * a_2) * a_2) * pow(max(e, 1.0), -1.5194))))), 1e-09) : 1.0, T1, tir, e_out_21, ((x > 0.0) ? survive_2 / max(mu_cw, 1e-06) : color(1.0)) - e_out_21, (x > 0.0) ? lama_transmittance(absorption_color, x / max(mu_cw, 0.0001)) : color(1.0), (e > 1.0001) ? again : 0.0, w_edge, rebound, r_b, e, a_top, light_36, later_37, beyond_38);
     float t_fwd = lama_forward_share(fresnel_o, e, top_roughness);
     float u = (1.1385 * pow(a_top, 0.8241)) / (1.0 + (2.2899 * pow(a_top, 1.5828)));
     float u2_out = u * u;
@@ -444,14 +467,14 @@ void lama_coating_weight(float cos_o, float fresnel_o, float cos_mirror, float f
     float k_out = (1.0 - clamp((f_avg - (u2_out * ((r0 * r0) + ((1.0 - (r0 * r0)) * pow(1.0 - (u * 0.7071067811865476), 5.0))))) / ((1.0 - u2_out) * (1.0 + (0.8546 * pow(a_top, 1.6558)))), 0.0, f_avg)) / max(1.0 - f_avg, 1e-06);
     color w_diffuse = (tau * (k_out * e_out_21)) / max(1.0 - (Et * (r_in_22 - ((k_out - 1.0) * escaped2_23))), 1e-06);
     float e_clear = (1.0 - f_avg) / (e * e);
-    color light_33;
-    color later_34;
-    color beyond_35;
-    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((2.515 * a_2) * a_2) * pow(max(e, 1.0), -2.1121))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, 1.0, (e > 1.0001) ? again : 0.0, r_b, e, a_top, light_33, later_34, beyond_35);
+    color light_39;
+    color later_40;
+    color beyond_41;
+    lama_glossy_bounces(E, Et, 1.0, (e > 1.0001) ? q / max(q + (max((((1.0 / sqrt(sa2 + 1.0)) * 0.5) * (sqrt((1.0 - st_25) / ((1.0 - st_25) + (sa2 * (1.0 + st_25)))) + sqrt((1.0 + st_25) / ((1.0 + st_25) + (sa2 * (1.0 - st_25)))))) - q, 0.0) * (1.0 / (1.0 + (((3.9743 * a_2) * a_2) * pow(max(e, 1.0), -1.5194))))), 1e-09) : 1.0, T1, tir, e_clear, 1.0 - e_clear, 1.0, (e > 1.0001) ? again : 0.0, w_edge, rebound, r_b, e, a_top, light_39, later_40, beyond_41);
     float blend = clamp((r_b - 0.9) * 10.0, 0.0, 1.0);
-    weight_out = mix(mix(light_30, beyond_32, t_fwd), w_diffuse, blend);
-    share_out = later_34;
-    beyond_out = mix(beyond_32, w_diffuse, blend);
+    weight_out = mix(mix(light_36, beyond_38, t_fwd), w_diffuse, blend);
+    share_out = later_40;
+    beyond_out = mix(beyond_38, w_diffuse, blend);
 }
 
 // Cosine-weighted average of a white GGX lobe's single-scattering albedo (GGX_EAVG_FIT): 1 when smooth,
@@ -566,16 +589,16 @@ void lama_base_weight(float cos_o, float fresnel_o, float cos_mirror, float fres
 {
     float eta_coat = lama_coat_eta(top_ior, outside_ior);
     float r = clamp(max(base_roughness, base_is_diffuse), 0.0, 1.0);
-    float f = clamp(base_floor, 0.0, 1.0) * pow(eta_coat, -0.172);
-    color weight_36;
-    color share_37;
-    color beyond_38;
-    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, eta_coat, absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_36, share_37, beyond_38);
+    float f = clamp(base_floor, 0.0, 1.0) * pow(eta_coat, -0.209);
+    color weight_42;
+    color share_43;
+    color beyond_44;
+    lama_coating_weight(cos_o, fresnel_o, cos_mirror, fresnel_mirror, eta_coat, absorption_color, absorption_radius, thickness, sqrt(sqrt((((r * r) * r) * r) + (((f * f) * f) * f))), base_albedo, trapped_albedo, top_roughness, weight_42, share_43, beyond_44);
     float m = clamp(top_mix, 0.0, 1.0) * clamp(coating, 0.0, 1.0);
-    color weight = mix(color(1.0), weight_36, m);
+    color weight = mix(color(1.0), weight_42, m);
     weight_out = weight;
-    trapped_share_out = (m < 1.0) ? clamp(((m * share_37) * weight_36) / max(weight, 1e-06), 0.0, 1.0) : share_37;
-    beyond_tint_out = max((m < 1.0) ? mix(color(1.0), beyond_38, m) : beyond_38, 0.0) / max(weight, 1e-06);
+    trapped_share_out = (m < 1.0) ? clamp(((m * share_43) * weight_42) / max(weight, 1e-06), 0.0, 1.0) : share_43;
+    beyond_tint_out = max((m < 1.0) ? mix(color(1.0), beyond_44, m) : beyond_44, 0.0) / max(weight, 1e-06);
 }
 
 // The one-way transmittance at normal incidence of the coats above a layer's base: those above the layer
@@ -650,11 +673,11 @@ float lama_layer_roughness(float top_roughness, float base_roughness, float base
 color lama_layer_albedo(float top_mix, float top_ior, color top_albedo, color base_albedo, color coat_albedo, color absorption_color, float absorption_radius, float thickness)
 {
     float m = clamp(top_mix, 0.0, 1.0);
-    color e_out_39;
-    color r_in_40;
-    color escaped2_41;
-    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_39, r_in_40, escaped2_41);
-    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_39) * e_out_39, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
+    color e_out_45;
+    color r_in_46;
+    color escaped2_47;
+    lama_diffuse_exchange(1.0, absorption_color, max(thickness, 0.0) / max(absorption_radius, 1e-06), e_out_45, r_in_46, escaped2_47);
+    return (abs(top_ior - 1.0) > 0.0001) ? mix(base_albedo, (coat_albedo * e_out_45) * e_out_45, m) : 1.0 - ((1.0 - (m * top_albedo)) * (1.0 - base_albedo));
 }
 
 // A material's Normal input, or the surface's shading normal when it is not connected ((0,0,0)).
@@ -819,11 +842,11 @@ void lama_conductor_fresnel_averages(color n, color k, float mu_c, output color 
 void lama_conductor_albedos(color n, color k, float eta, output color returned_out, output color trapped_out)
 {
     float mu_c = lama_critical_cos(eta);
-    color cone_42;
-    color beyond_43;
-    lama_conductor_fresnel_averages(n, k, mu_c, cone_42, beyond_43);
-    returned_out = cone_42;
-    trapped_out = beyond_43;
+    color cone_48;
+    color beyond_49;
+    lama_conductor_fresnel_averages(n, k, mu_c, cone_48, beyond_49);
+    returned_out = cone_48;
+    trapped_out = beyond_49;
 }
 
 // A smooth dielectric base's albedos (its IOR relative to the coat above it, eta_b, below 1 under a denser
@@ -883,18 +906,18 @@ void lama_albedo_under(color albedo, color conductor_n, color conductor_k, float
 {
     color n_rel = conductor_n / max(ior, 0.0001);
     color k_rel = conductor_k / max(ior, 0.0001);
-    color returned_44;
-    color trapped_45;
-    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_44, trapped_45);
+    color returned_50;
+    color trapped_51;
+    lama_conductor_albedos(n_rel, k_rel, max(ior, 1.0), returned_50, trapped_51);
     float eta_s = lama_relative_ior(max(surface_ior, 1.0), max(ior, 1.0));
     float f_avg = lama_fresnel_average(eta_s);
     float leave = (1.0 - f_avg) / (eta_s * eta_s);
     color d_tint = clamp(albedo / max(lama_dielectric_albedo(interior_ior, color(1.0)), 1e-06), 0.0, 1.0);
-    float returned_46;
-    float trapped_47;
-    lama_dielectric_albedos(interior_ior / max(ior, 0.0001), max(ior, 1.0), returned_46, trapped_47);
-    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_44 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * returned_46 : albedo;
-    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_45 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * trapped_47 : albedo;
+    float returned_52;
+    float trapped_53;
+    lama_dielectric_albedos(interior_ior / max(ior, 0.0001), max(ior, 1.0), returned_52, trapped_53);
+    returned_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * returned_50 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * returned_52 : albedo;
+    trapped_out = (max(conductor_n[0], max(conductor_n[1], conductor_n[2])) > 0.0) ? clamp(albedo / max(lama_conductor_albedo(conductor_n, conductor_k, color(1.0)), 1e-06), 0.0, 1.0) * trapped_51 : (surface_ior > 1.0001) ? f_avg + ((((1.0 - f_avg) * leave) * clamp(albedo, 0.0, 1.0)) / max(1.0 - (clamp(albedo, 0.0, 1.0) * (1.0 - leave)), 1e-06)) : ((interior_ior > 1.0001) * (ior > 1.0001)) ? d_tint * trapped_53 : albedo;
 }
 
 // Volume Absorption inputs for a Lama Dielectric's interior: sigma_a = -ln(absorptionColor) /

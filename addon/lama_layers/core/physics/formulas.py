@@ -205,8 +205,8 @@ def diffuse_exchange(o, eta: FLOAT, absorption_color: COLOR, x: FLOAT) -> (COLOR
 # constants c and u, the near-mirror exponent m) to a numerical integration of GGX reflection under a smooth
 # interface (tests/test_escape.py checks it is current); lab/lama_lab/escape_chain.py fits ESCAPE_TRAP (kappa_max,
 # c_k, n: the trapped light's escape rate) to the random walk through the layer (tests/test_escape_chain.py).
-ESCAPE_FIT = (0.9961, 2.515, 2.1121, 2.1373)
-ESCAPE_TRAP = (0.9322, 0.5156, 0.7622)
+ESCAPE_FIT = (1.0483, 3.9743, 1.5194, 1.634)
+ESCAPE_TRAP = (0.9185, 0.5269, 0.6823)
 
 
 @formula
@@ -290,8 +290,9 @@ def _in_cone(o, view, roughness, eta):
     between, beyond the cone, are the more often masked the rougher the base, so of the light that leaves the base
         P = q / (q + (q_h - q) gamma),   gamma = 1 / (1 + c alpha^2 eta^-u),
     and x = q^m (ESCAPE_FIT = (s, c, u, m)). 1 for a mirror and at eta = 1 (the cone is the hemisphere), about half
-    at grazing, where the mirror direction is on the edge. Against the numerical integral (IOR 1.05-3, roughness
-    0.05-1, views 0-84 degrees): P within 0.015 on average, 0.14 at most."""
+    at grazing, where the mirror direction is on the edge. Fitted to the numerical integral where the layer draws a
+    glossy lobe (base roughness 0.05-0.7, IOR 1.2-3, views 0-84 degrees: lab/lama_lab/escape.py's region): P within
+    0.008 on average there, 0.043 at most (0.019 / 0.14 over roughness 0.05-1 and IOR 1.05-3)."""
     s, cg, u, m = ESCAPE_FIT
     _c2, st, sin_m, cos_m, cos_p, _sin_p = view
     e = o.max(eta, 1.0)
@@ -394,8 +395,8 @@ def _cone_escape(o, view, eta, roughness, through, f_avg):
 
 @formula(outputs=("light", "later", "beyond"))
 def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: FLOAT, direct: FLOAT, tir: FLOAT,
-                   e_out: COLOR, r_in: COLOR, edge: COLOR, first_escape: FLOAT, roughness: FLOAT, eta: FLOAT,
-                   top_alpha: FLOAT) -> (COLOR, COLOR, COLOR):
+                   e_out: COLOR, r_in: COLOR, edge: COLOR, first_escape: FLOAT, edge_share: FLOAT, rebound: FLOAT,
+                   roughness: FLOAT, eta: FLOAT, top_alpha: FLOAT) -> (COLOR, COLOR, COLOR):
     """The light a glossy base (this albedo E and roughness) sends out through a coat of relative IOR eta, per unit
     it reflects first, and the share of it that leaves only after further bounces on the base.
     Of its lobe the share P = inside is within the escape cone and T1 = direct leaves at once (cone_escape); of the
@@ -405,9 +406,15 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     it by the base's slopes, until it scatters into the cone, or a rough coat's facets let it out: escape
     K = e_out (kappa + (1 - kappa) alpha_top) per bounce (alpha_top = top_alpha, the coat's GGX alpha),
     kappa = kappa_max z / (z + c_k), z = (alpha / tan(theta_c / 2))^n (ESCAPE_TRAP = (kappa_max, c_k, n)): a smooth
-    base's trapped light is far beyond the edge for its slopes and stays trapped longer; and
-        trapped = q t + (1 - q) t^2 E' K / (1 - E' (r_in + e_out - K)),
-    E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under); r_in + e_out: what
+    base's trapped light is far beyond the edge for its slopes and stays trapped longer. Its first bounce back on
+    the base is the exception: the light the lobe sent beyond the cone lies just beyond the edge when the lobe
+    straddles it (a view toward grazing), and the base's slopes turn a good part of it back into the cone at once:
+    it leaves at K1 = K + w max(b t - K, 0), b = rebound (half what a lobe centred on the edge lets out at once,
+    cone_escape's T1 at grazing), w = edge_share = (1 - P) / (1 - P_g), how much of the lobe is beyond the edge
+    against a lobe centred on it (P_g: its P; toward the normal view only the lobe's far tail is beyond, w -> 0).
+    With S = E' K / (1 - E' (s - K)) the later bounces' series,
+        trapped = q t + (1 - q) t^2 E' (K1 + (s - K1) S),
+    E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under); s = r_in + e_out: what
     survives a round trip through the coat (1 when it is clear). The light first goes up to the top just beyond the
     cone's edge, where the lobe's light beyond it lies (t = edge: the absorption along that path, one way; 1 when
     clear); there q = first_escape of it leaves through the facets of a rough coat (rough_escape's second facet:
@@ -436,8 +443,15 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
     t_edge = o.let("t_edge", edge)
     q = o.let("q", first_escape)
-    trapped = Et * K / o.max(1.0 - Et * (r_in + e_out - K), 1e-6)
-    trapped = o.let("trapped", t_edge * o.fma(1.0 - q, t_edge * trapped, q))
+    s = o.let("s", r_in + e_out)
+    later = o.let("S", Et * K / o.max(1.0 - Et * (s - K), 1e-6))
+    # with K1 = K + w lift, E' (K1 + (s - K1) S) = E' (K + (s - K) S) + w E' lift (1 - S): the view enters through w
+    # alone, so the series is a constant plus w times another (constants for a constant material)
+    lift = o.max(rebound * t_edge - K, 0.0)
+    w = o.let("w", edge_share)
+    t2q = o.let("t2q", t_edge * t_edge * (1.0 - q))
+    base = t_edge * q + t2q * (Et * o.fma(s - K, later, K))
+    trapped = o.let("trapped", o.fma(w, t2q * (Et * lift * (1.0 - later)), base))
     tau2 = o.let("tau2", tau * tau)
     first = o.let("first", tau2 * T1)
     D = o.let("D", tir)  # at most P - T1 (coating_weight)
@@ -502,6 +516,13 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     P, near, T1 = _cone_escape(o, view, e, r_b, through, f_avg)
     # what a rough coat's facets totally reflect of what a smooth one would let out: beyond the cone, trapped
     tir = o.let("tir", P * near * o.max(1.0 - F - through, 0.0))
+    # a lobe centred on the cone's edge (the view at grazing, where a smooth coat lets nothing of its mirror
+    # direction out): its share inside and half what leaves of it at once, for the trapped light's first bounce back
+    # (w = (1 - P) / (1 - P_g) is at most 1.05 over views, base roughness 0-1 and IOR 1-10: no clamp; 0 where the
+    # coat is no interface, P = P_g = 1)
+    P_g, near_g = _in_cone(o, view_in_coat(o, 0.0, e), r_b, e)
+    w_edge = o.let("w_edge", (1.0 - P) * (1.0 / o.max(1.0 - P_g, 1e-6)))
+    rebound = o.let("rebound", 0.5 * P_g * (1.0 - f_avg) * (1.0 - near_g))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
     # the trapped light runs beyond the cone (mu < mu_c): its round trip's absorption averaged there, cosine-weighted
     # (2-point Gauss-Legendre; r_in, the hemisphere's, kept the most oblique light's absorption from it)
@@ -516,8 +537,8 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     # coat's facets let out some of it (the second facet's share, again), the rest back down
     edge = o.select(o.gt(x, 0.0), transmittance(o, absorption_color, x / o.max(mu_c, 1e-4)), o.color(1.0))
     q = o.select(o.gt(e, 1.0 + ETA_EPS), again, 0.0)
-    w_lobe, _later, w_beyond = glossy_bounces(o, E, Et, tau, P, T1, tir, e_out, survive - e_out, edge, q, r_b, e,
-                                              a_top)
+    w_lobe, _later, w_beyond = glossy_bounces(o, E, Et, tau, P, T1, tir, e_out, survive - e_out, edge, q, w_edge,
+                                              rebound, r_b, e, a_top)
     # the light a rough top lets in beyond what a smooth one would enters refracted forward, beyond the escape cone
     # of the base's reflection: it leaves as the trapped light does (forward_share)
     t_fwd = o.let("t_fwd", forward_share(o, fresnel_o, e, top_roughness))
@@ -530,7 +551,8 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     # inside, (1 - F_avg) / eta^2, and r_in = 1 - e_out. It leaves out the forward light, which leaves later: at
     # grazing, where a lobe's width hardly shows, for 8 nodes
     e_clear = o.let("e_clear", (1.0 - f_avg) / (e * e))
-    _light, share, _beyond = glossy_bounces(o, E, Et, 1.0, P, T1, tir, e_clear, 1.0 - e_clear, 1.0, q, r_b, e, a_top)
+    _light, share, _beyond = glossy_bounces(o, E, Et, 1.0, P, T1, tir, e_clear, 1.0 - e_clear, 1.0, q, w_edge,
+                                            rebound, r_b, e, a_top)
     blend = o.let("blend", o.clamp((r_b - 0.9) * 10.0, 0.0, 1.0))
     return o.mix(w_lobe, w_diffuse, blend), share, o.mix(w_beyond, w_diffuse, blend)
 
@@ -668,7 +690,7 @@ def mirror_view(o, cos_o: FLOAT, fresnel_o: FLOAT, incoming: VECTOR, geometric_n
 
 # The top's scattering a base's escape is taken with: the floor's roughness times eta^-SCATTER_INSIDE (base_weight),
 # fitted through the chain with FORWARD_ETA (lab/lama_lab/escape_chain.py: fit_rough).
-SCATTER_INSIDE = 0.172
+SCATTER_INSIDE = 0.209
 
 
 @formula(outputs=("weight", "trapped_share", "beyond_tint"))
@@ -1186,7 +1208,7 @@ def top_albedo(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT) -> FLOAT:
 # FORWARD_ETA (at most 1), how far beyond the cone's edge the forward light lies, fitted through the chain with
 # SCATTER_INSIDE (escape_chain.fit_rough).
 FORWARD_SPREAD = 1.0
-FORWARD_ETA = 0.343
+FORWARD_ETA = 0.377
 
 
 @formula
