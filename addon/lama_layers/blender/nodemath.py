@@ -190,6 +190,8 @@ class NodeOps:
         return self._vmath("MAXIMUM", a, b) if (_vec(a) or _vec(b)) else self._math("MAXIMUM", a, b)
 
     def clamp(self, x, lo, hi):
+        if is_const(x) and is_const(lo) and is_const(hi):  # a constant (a formula taken at a fixed view)
+            return min(max(x, lo), hi)
         if _vec(x):
             return self.min(self.max(x, lo), hi)
         node, depth = self._node("ShaderNodeClamp", [x, lo, hi], clamp_type="MINMAX")
