@@ -411,7 +411,8 @@ def glossy_bounces(o, albedo: COLOR, trapped_albedo: COLOR, tau: COLOR, inside: 
     straddles it (a view toward grazing), and the base's slopes turn a good part of it back into the cone at once:
     it leaves at K1 = K + w max(b t - K, 0), b = rebound (half what a lobe centred on the edge lets out at once,
     cone_escape's T1 at grazing), w = edge_share = (1 - P) / (1 - P_g), how much of the lobe is beyond the edge
-    against a lobe centred on it (P_g: its P; toward the normal view only the lobe's far tail is beyond, w -> 0).
+    against a lobe centred on it (P_g: its P; at normal view only a glossy lobe's far tail is beyond, w near 0, unless
+    the base is rough for a dense coat's narrow cone: 0.39 for roughness 0.3 under IOR 3).
     With S = E' K / (1 - E' (s - K)) the later bounces' series,
         trapped = q t + (1 - q) t^2 E' (K1 + (s - K1) S),
     E' = trapped_albedo: the base's albedo for light meeting it beyond the cone (albedo_under); s = r_in + e_out: what
