@@ -281,8 +281,20 @@ def escape_in_cone(o, cos_o: FLOAT, roughness: FLOAT, eta: FLOAT) -> (FLOAT, FLO
     return _in_cone(o, view_in_coat(o, cos_o, eta), roughness, eta)
 
 
-def _in_cone(o, view, roughness, eta):
-    """escape_in_cone from view_in_coat's angles. A facet tilted by t turns the reflection by 2 t, so the slopes
+def _lobe_slopes(o, roughness, eta):
+    """What _in_cone takes of the lobe and the cone alone, whatever the view: (s alpha)^2 (GGX's alpha), the half-angle
+    tangent across the plane tan(theta_c / 2) = 1 / (eta (1 + mu_c)), and the masking gamma (ESCAPE_FIT's s, c, u);
+    worked out once where the escape is taken at two views (coating_weight)."""
+    s, cg, u, _m = ESCAPE_FIT
+    e = o.max(eta, 1.0)
+    a = o.let("a", alpha(o, roughness))
+    t_perp = o.let("t_perp", 1.0 / (e * (1.0 + critical_cos(o, e))))
+    return o.let("sa2", (s * s) * a * a), t_perp, 1.0 / (1.0 + cg * a * a * o.pow(e, -u))
+
+
+def _in_cone(o, view, roughness, eta, slopes=None):
+    """escape_in_cone from view_in_coat's angles (slopes: _lobe_slopes of this roughness and eta, worked out here if
+    not given). A facet tilted by t turns the reflection by 2 t, so the slopes
     that keep the reflection inside the cone are those within the half-angles to its edge: in the plane of
     incidence toward it (theta_c - theta') / 2, away from it (theta_c + theta') / 2, across the plane theta_c / 2;
     q of GGX's (a box of slopes, each side's share from the one-dimensional slope distribution, at s alpha), and q_h
@@ -293,23 +305,19 @@ def _in_cone(o, view, roughness, eta):
     at grazing, where the mirror direction is on the edge. Fitted to the numerical integral where the layer draws a
     glossy lobe (base roughness 0.05-0.7, IOR 1.2-3, views 0-84 degrees: lab/lama_lab/escape.py's region): P within
     0.008 on average there, 0.043 at most (0.019 / 0.14 over roughness 0.05-1 and IOR 1.05-3)."""
-    s, cg, u, m = ESCAPE_FIT
+    m = ESCAPE_FIT[3]
     _c2, st, sin_m, cos_m, cos_p, _sin_p = view
-    e = o.max(eta, 1.0)
-    a = o.let("a", alpha(o, roughness))
-    sa2 = o.let("sa2", (s * s) * a * a)
+    sa2, t_perp, gamma = _lobe_slopes(o, roughness, eta) if slopes is None else slopes
     # toward the edge tan((theta_c - theta') / 2) = sin_m / (1 + cos_m), 0 at grazing: from the sine (cos_m > 0)
     w_m = o.let("w_m", 1.0 + cos_m)
     g_minus = sin_m / o.sqrt(sin_m * sin_m + sa2 * w_m * w_m)
-    # across the plane tan(theta_c / 2) = 1 / (eta (1 + mu_c)); the horizon across it at tan 45 deg = 1
-    t_perp = o.let("t_perp", 1.0 / (e * (1.0 + critical_cos(o, e))))
+    # across the plane t_perp = tan(theta_c / 2); the horizon across it at tan 45 deg = 1
     g_plus = _slope_share(o, sa2, 1.0 - cos_p, 1.0 + cos_p)
     q = o.let("q", t_perp / o.sqrt(sa2 + t_perp * t_perp) * 0.5 * (g_minus + g_plus))
     # the horizon in the plane: cos(90 deg -+ theta') = +-sin theta'
     below, above = 1.0 - st, 1.0 + st
     horizon = 1.0 / o.sqrt(sa2 + 1.0) * 0.5 * (_slope_share(o, sa2, below, above) + _slope_share(o, sa2, above, below))
     beyond = o.max(horizon - q, 0.0)
-    gamma = 1.0 / (1.0 + cg * a * a * o.pow(e, -u))
     interface = o.gt(eta, 1.0 + ETA_EPS)
     return o.select(interface, q / o.max(q + beyond * gamma, 1e-9), 1.0), o.select(interface, o.pow(q, m), 1.0)
 
@@ -386,10 +394,10 @@ def cone_escape(o, cos_o: FLOAT, eta: FLOAT, roughness: FLOAT, through: FLOAT) -
     return P, T1
 
 
-def _cone_escape(o, view, eta, roughness, through, f_avg):
+def _cone_escape(o, view, eta, roughness, through, f_avg, slopes=None):
     """cone_escape's P and T1 from view_in_coat's view, with the share near the mirror direction (f_avg =
-    fresnel_average(eta), which coating_weight also needs)."""
-    P, near = _in_cone(o, view, roughness, eta)
+    fresnel_average(eta), which coating_weight also needs; slopes: _in_cone's)."""
+    P, near = _in_cone(o, view, roughness, eta, slopes)
     return P, near, o.let("T1", P * o.mix(1.0 - f_avg, through, near))
 
 
@@ -514,14 +522,15 @@ def coating_weight(o, cos_o: FLOAT, fresnel_o: FLOAT, cos_mirror: FLOAT, fresnel
     # the rough coat's second-facet share: in its escape from within the cone, and for the light beyond it (below)
     again = _escape_again(o, a_top, o.max(e, 1.0 + ETA_EPS))
     through = o.let("through", _rough_escape(o, view, F, e, top_roughness, f_avg, again))
-    P, near, T1 = _cone_escape(o, view, e, r_b, through, f_avg)
+    slopes = _lobe_slopes(o, r_b, e)  # the lobe's, for its escape at this view and at grazing (below)
+    P, near, T1 = _cone_escape(o, view, e, r_b, through, f_avg, slopes)
     # what a rough coat's facets totally reflect of what a smooth one would let out: beyond the cone, trapped
     tir = o.let("tir", P * near * o.max(1.0 - F - through, 0.0))
     # a lobe centred on the cone's edge (the view at grazing, where a smooth coat lets nothing of its mirror
     # direction out): its share inside and half what leaves of it at once, for the trapped light's first bounce back
     # (w = (1 - P) / (1 - P_g) is at most 1.05 over views, base roughness 0-1 and IOR 1-10: no clamp; 0 where the
     # coat is no interface, P = P_g = 1)
-    P_g, near_g = _in_cone(o, view_in_coat(o, 0.0, e), r_b, e)
+    P_g, near_g = _in_cone(o, view_in_coat(o, 0.0, e), r_b, e, slopes)
     w_edge = o.let("w_edge", (1.0 - P) * (1.0 / o.max(1.0 - P_g, 1e-6)))
     rebound = o.let("rebound", 0.5 * P_g * (1.0 - f_avg) * (1.0 - near_g))
     Et = o.let("Et", o.clamp(trapped_albedo, 0.0, 1.0))
